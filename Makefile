@@ -1,0 +1,72 @@
+# Everything runs inside a virtual environment that this Makefile creates and fills.
+# On a fresh machine `make test` and `make design TARGET=fig5a` are the whole set-up.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+TARGET ?= fig5a
+SYSTEM ?= network/examples/fig3c.toml
+DESIGN ?= results/fig5a
+OUT    ?=
+PRESET ?= library
+THICKNESSES ?=
+COUNT  ?=
+WORKERS ?=
+SCHEDULER ?=
+LIBRARY ?= library/actuators.h5
+
+.DEFAULT_GOAL := help
+.PHONY: help venv test test-slow meshes library design simulate sensitivity \
+        bench-fe bench-library bench-network bench-design clean
+
+help:  ## List the targets
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | \
+	  awk 'BEGIN {FS = ":.*## "}; {printf "  %-16s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[all]'
+	touch $(STAMP)
+
+venv: $(STAMP)  ## Create the virtual environment and install the package
+
+test: $(STAMP)  ## Run the default (fast, coarse-mesh) test suite
+	$(PY) -m pytest -q
+
+test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine meshes)
+	$(PY) -m pytest -q -m slow
+
+meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
+	$(PY) -m actuator_fe meshes --out meshes
+
+library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER)
+	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
+	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
+	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+
+design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/
+	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT))
+
+simulate: $(STAMP)  ## Simulate SYSTEM (a system TOML) into OUT (default out/<system name>)
+	$(PY) -m network simulate $(SYSTEM) --out $(if $(OUT),$(OUT),out/$(basename $(notdir $(SYSTEM))))
+
+sensitivity: $(STAMP)  ## Map Z over input pressure and duration for DESIGN (a results folder)
+	$(PY) -m design sensitivity $(DESIGN)
+
+bench-fe: $(STAMP)  ## Benchmark the FE solver per mesh preset
+	$(PY) bench/bench_fe.py
+
+bench-library: $(STAMP)  ## Benchmark a library build
+	$(PY) bench/bench_library.py
+
+bench-network: $(STAMP)  ## Reference vs batched network integration: speed ratio and accuracy
+	$(PY) bench/bench_network.py
+
+bench-design: $(STAMP)  ## Run fig5a and fig5e designs and print the quality table
+	$(PY) bench/bench_design.py
+
+clean:  ## Remove the virtual environment and caches
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,1 @@
+"""Design stage: CMA-ES inverse design of tubes and input pulse for target responses."""

@@ -1,0 +1,1 @@
+"""Network stage: actuators joined by viscous tubes, driven by a pressure schedule."""
