@@ -1,0 +1,68 @@
+"""Shared command-line plumbing for the three packages.
+
+Each package has ``python -m <package> <command>``; a command is a module exposing
+``add_arguments(parser)`` and ``run(args) -> int`` and a one-line ``HELP``. Input errors
+(``UsageError`` and ``ValueError`` subclasses raised while validating input) become one
+line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+
+class UsageError(ValueError):
+    """Bad user input; the message names the parameter and the constraint."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = None,
+            description: str = "") -> int:
+    """Dispatch ``argv`` to the command modules named in ``commands``.
+
+    Parameters
+    ----------
+    prog : str
+        Program name shown in messages (``python -m network``).
+    commands : dict[str, str]
+        Command name -> importable module path.
+    """
+    parser = _Parser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    modules = {}
+    for name, modpath in commands.items():
+        try:
+            mod = importlib.import_module(modpath)
+        except ModuleNotFoundError as exc:  # a command whose module is not written yet
+            if exc.name and modpath.startswith(exc.name):
+                continue
+            raise
+        modules[name] = mod
+        p = sub.add_parser(name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", ""))
+        mod.add_arguments(p)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(modules[args.command].run(args) or 0)
+    except (UsageError, FileNotFoundError) as exc:
+        print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        # Validation errors of the packages are ValueError subclasses with a one-line
+        # message naming the parameter; anything else is a bug and keeps its traceback.
+        if type(exc).__module__.split(".")[0] in {"actuator_fe", "network", "design"}:
+            print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        raise
+    except KeyboardInterrupt:
+        print(f"{prog} {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,15 @@
+"""`python -m network COMMAND ...`: see `python -m network --help`."""
+
+import sys
+
+from actuator_fe.cli_base import run_cli
+
+COMMANDS = {"simulate": "network.cli_simulate"}
+
+
+def main(argv=None) -> int:
+    return run_cli("python -m network", COMMANDS, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
