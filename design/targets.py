@@ -1,0 +1,357 @@
+"""Target files: what each actuator should do, and how to search for it (TOML).
+
+A target names, per actuator, the peak curvature K*_i and its time T*_i (normalised:
+K = kappa / kappa_ref, T = t / t_max with t_max = 25 s), the actuators' top-layer
+thicknesses (fixed, or ``thickness = "free"`` to optimise them too) and, optionally, the
+search settings. One response per file, or two for the multi-objective problem::
+
+    name = "fig5a"
+    thickness_mm = [4.0, 2.9, 2.1, 1.5]    # or: thickness = "free"
+    K_max = [1.0, 1.0, 1.0, 1.0]
+    T_max = [0.1, 0.3, 0.5, 0.7]
+    # optional:
+    seed = 1
+    population = 50
+    max_generations = 200
+    sigma0 = 0.4
+    mode = "paper"            # or "physical": the variables are tube lengths
+    tube_law = "minor-loss"   # physical law ("minor-loss" or "poiseuille")
+    tube_radius_mm = 0.381    # one value or one per tube
+    xi_map = "log"            # or "linear" (the paper's)
+    [bounds]                  # any of: xi, thickness_mm, P_input, T_input, length_cm
+    xi = [31.4, 62863]
+
+Multi-objective (two targets over the same tubes, one input pulse each)::
+
+    name = "fig6"
+    thickness_mm = [4.0, 2.9, 2.1, 1.5]
+    alpha = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+    [[responses]]
+    K_max = [1.0, 0.8, 0.6, 0.4]
+    T_max = [0.1, 0.3, 0.5, 0.7]
+    [[responses]]
+    K_max = [0.1, 0.4, 0.7, 1.0]
+    T_max = [0.1, 0.3, 0.5, 0.7]
+
+This module reads and validates; it never touches the library (the library-dependent
+checks, a thickness or curvature outside its range, are in `design.evaluate`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from design.scaling import (LENGTH_BOUNDS_CM, MAP_KINDS, P_INPUT_BOUNDS, T_INPUT_BOUNDS,
+                            THICKNESS_BOUNDS_MM, XI_BOUNDS, ScalingError, VariableMap)
+
+#: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
+DEFAULT_TUBE_RADIUS_MM = 0.381
+MODES = ("paper", "physical")
+PHYSICAL_LAWS = ("minor-loss", "poiseuille")
+#: Default stop: at most this many generations.
+DEFAULT_MAX_GENERATIONS = 200
+#: Largest target curvature accepted before the library is consulted [1].
+K_TARGET_LIMIT = 5.0
+DEFAULT_ALPHAS = tuple(np.round(np.linspace(0.0, 1.0, 11), 10))
+
+_TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max",
+             "responses", "alpha", "seed", "population", "max_generations", "sigma0",
+             "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology"}
+_RESPONSE_KEYS = {"name", "K_max", "T_max"}
+_BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
+_DEFAULT_BOUNDS = {"xi": XI_BOUNDS, "thickness_mm": THICKNESS_BOUNDS_MM,
+                   "P_input": P_INPUT_BOUNDS, "T_input": T_INPUT_BOUNDS,
+                   "length_cm": LENGTH_BOUNDS_CM}
+
+
+class TargetError(ValueError):
+    """A target file is malformed; the message names the file, the key and the rule."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ResponseTarget:
+    """One target response: a peak (K*_i, T*_i) per actuator.
+
+    Attributes
+    ----------
+    K_max : ndarray, shape (n_act,)
+        Target peak curvatures, normalised by kappa_ref [1], in (0, K_TARGET_LIMIT].
+    T_max : ndarray, shape (n_act,)
+        Target peak times, normalised by t_max [1], in (0, 1).
+    label : str
+    """
+
+    K_max: np.ndarray
+    T_max: np.ndarray
+    label: str = ""
+
+    def __post_init__(self):
+        K = np.asarray(self.K_max, dtype=float)
+        T = np.asarray(self.T_max, dtype=float)
+        if K.ndim != 1 or K.size < 1:
+            raise TargetError("K_max must be a non-empty list of numbers")
+        if T.shape != K.shape:
+            raise TargetError(f"T_max has {T.size} entries but K_max has {K.size}")
+        if not np.all(np.isfinite(K)) or np.any(K <= 0) or np.any(K > K_TARGET_LIMIT):
+            raise TargetError(f"K_max entries must lie in (0, {K_TARGET_LIMIT:g}], got {K.tolist()}")
+        if not np.all(np.isfinite(T)) or np.any(T <= 0) or np.any(T >= 1):
+            raise TargetError(f"T_max entries must lie in (0, 1) (normalised time), got {T.tolist()}")
+        object.__setattr__(self, "K_max", K)
+        object.__setattr__(self, "T_max", T)
+
+    @property
+    def n_act(self) -> int:
+        return self.K_max.size
+
+
+@dataclass(frozen=True, kw_only=True)
+class Target:
+    """A validated design problem.
+
+    Attributes
+    ----------
+    name : str
+        Used for the results folder; letters, digits, ``-``, ``_``, ``.``.
+    responses : tuple of ResponseTarget
+        One (single objective) or two (Z = alpha Z1 + (1 - alpha) Z2).
+    thickness_mm : ndarray, shape (n_act,) or None
+        Fixed top-layer thicknesses [mm]; None when they are design variables.
+    alpha : tuple of float
+        Weights of the multi-objective sweep (empty for one response).
+    seed : int
+    population : int
+    max_generations : int
+    sigma0 : float
+        Initial CMA-ES step size in the unit cube.
+    mode : {'paper', 'physical'}
+        'paper': variables xi (constant tube resistance, tube law 'xi'); 'physical':
+        variables tube lengths, simulated with ``tube_law``.
+    tube_law : {'minor-loss', 'poiseuille'}
+        Physical tube law (the optimisation law in physical mode, the re-simulation law
+        in paper mode).
+    tube_radius_mm : ndarray, shape (n_tube,)
+        Tube inner radii [mm].
+    xi_map : {'log', 'linear'}
+        Map of xi (paper mode) or tube length (physical mode) onto [0, 1].
+    bounds : dict
+        Variable name -> (lower, upper), see `_DEFAULT_BOUNDS`.
+    source : str
+        Where the target came from (a path or ``shipped:<name>``).
+    """
+
+    name: str
+    responses: tuple[ResponseTarget, ...]
+    thickness_mm: np.ndarray | None = None
+    alpha: tuple[float, ...] = ()
+    seed: int = 1
+    population: int = 50
+    max_generations: int = DEFAULT_MAX_GENERATIONS
+    sigma0: float = 0.4
+    mode: str = "paper"
+    tube_law: str = "minor-loss"
+    tube_radius_mm: np.ndarray = field(default_factory=lambda: np.array([DEFAULT_TUBE_RADIUS_MM]))
+    xi_map: str = "log"
+    bounds: dict = field(default_factory=lambda: dict(_DEFAULT_BOUNDS))
+    source: str = ""
+
+    def __post_init__(self):
+        if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
+            raise TargetError(f"name must be non-empty letters, digits, '-', '_' or '.', got {self.name!r}")
+        if len(self.responses) not in (1, 2):
+            raise TargetError(f"a target has one response or two (multi-objective), got {len(self.responses)}")
+        n = self.responses[0].n_act
+        for r in self.responses[1:]:
+            if r.n_act != n:
+                raise TargetError(f"both responses need the same number of actuators, got {n} and {r.n_act}")
+        if self.thickness_mm is not None:
+            t = np.asarray(self.thickness_mm, dtype=float)
+            if t.shape != (n,):
+                raise TargetError(f"thickness_mm has {t.size} entries but K_max has {n}")
+            if not np.all(np.isfinite(t)) or np.any(t <= 0):
+                raise TargetError(f"thickness_mm entries must be positive, got {t.tolist()}")
+            object.__setattr__(self, "thickness_mm", t)
+        if len(self.responses) == 2:
+            a = tuple(float(v) for v in (self.alpha or DEFAULT_ALPHAS))
+            if not all(0.0 <= v <= 1.0 for v in a) or len(set(a)) != len(a):
+                raise TargetError(f"alpha values must be distinct and lie in [0, 1], got {list(a)}")
+            object.__setattr__(self, "alpha", a)
+        elif self.alpha:
+            raise TargetError("alpha is only for two responses ([[responses]] twice)")
+        for key, lo, ok in (("seed", 0, isinstance(self.seed, int)),
+                            ("population", 4, isinstance(self.population, int)),
+                            ("max_generations", 1, isinstance(self.max_generations, int))):
+            if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
+                raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
+        if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 <= 1):
+            raise TargetError(f"sigma0 must lie in (0, 1], got {self.sigma0!r}")
+        if self.mode not in MODES:
+            raise TargetError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.tube_law not in PHYSICAL_LAWS:
+            raise TargetError(f"tube_law must be one of {PHYSICAL_LAWS}, got {self.tube_law!r}")
+        if self.xi_map not in MAP_KINDS:
+            raise TargetError(f"xi_map must be one of {MAP_KINDS}, got {self.xi_map!r}")
+        r = np.atleast_1d(np.asarray(self.tube_radius_mm, dtype=float))
+        if r.size == 1:
+            r = np.full(n, r[0])
+        if r.shape != (n,) or not np.all(np.isfinite(r)) or np.any(r <= 0):
+            raise TargetError(f"tube_radius_mm must be one positive value or {n} (one per tube), "
+                              f"got {np.asarray(self.tube_radius_mm).tolist()}")
+        object.__setattr__(self, "tube_radius_mm", r)
+        b = dict(_DEFAULT_BOUNDS)
+        for key, val in dict(self.bounds).items():
+            if key not in _BOUND_KEYS:
+                raise TargetError(f"unknown bounds key {key!r}; known: {sorted(_BOUND_KEYS)}")
+            try:
+                lo, hi = (float(v) for v in val)
+                VariableMap(lower=lo, upper=hi,
+                            kind=self.xi_map if key in ("xi", "length_cm") else "linear")
+            except (TypeError, ValueError, ScalingError) as exc:
+                raise TargetError(f"bounds.{key} must be [lower, upper] with lower < upper "
+                                  f"(and lower > 0 for a log map), got {val!r}") from exc
+            b[key] = (lo, hi)
+        if b["P_input"][0] < 0 or b["T_input"][0] < 0 or b["T_input"][1] > 1:
+            raise TargetError("bounds: P_input must be >= 0 and T_input within [0, 1]")
+        object.__setattr__(self, "bounds", b)
+        if self.thickness_mm is not None:
+            lo, hi = b["thickness_mm"]
+            if np.any(self.thickness_mm < lo) or np.any(self.thickness_mm > hi):
+                raise TargetError(f"thickness_mm {self.thickness_mm.tolist()} outside the design "
+                                  f"range [{lo:g}, {hi:g}] mm")
+
+    @property
+    def n_act(self) -> int:
+        return self.responses[0].n_act
+
+    @property
+    def n_tube(self) -> int:
+        return self.n_act  # chain: one tube per actuator
+
+    @property
+    def multi(self) -> bool:
+        return len(self.responses) == 2
+
+    @property
+    def free_thickness(self) -> bool:
+        return self.thickness_mm is None
+
+    def replace(self, **changes) -> "Target":
+        """A copy with some fields changed (validated again)."""
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(changes)
+        return Target(**fields)
+
+
+def shipped_names() -> list[str]:
+    """Names of the targets shipped in ``design/targets/``."""
+    folder = resources.files("design") / "targets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve_target_path(spec: str) -> tuple[Path, str]:
+    """A shipped name or a path -> (path, source label)."""
+    path = Path(spec)
+    if path.suffix == ".toml" or path.exists() or "/" in spec:
+        if not path.is_file():
+            raise TargetError(f"target file {spec!r} does not exist")
+        return path, str(path)
+    shipped = resources.files("design") / "targets" / f"{spec}.toml"
+    if not shipped.is_file():
+        raise TargetError(f"unknown target {spec!r}: not a file, and not a shipped name "
+                          f"({', '.join(shipped_names())})")
+    return Path(str(shipped)), f"shipped:{spec}"
+
+
+def load_target(spec: str) -> Target:
+    """Read and validate a target (a shipped name or a TOML path).
+
+    Raises
+    ------
+    TargetError
+        With a one-line message naming the file and the offending key.
+    """
+    path, source = resolve_target_path(spec)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise TargetError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return parse_target(data, source=source, default_name=path.stem)
+    except TargetError as exc:
+        raise TargetError(f"{path}: {exc}") from exc
+
+
+def _numbers(data, key):
+    val = data[key]
+    if not isinstance(val, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                            for v in val):
+        raise TargetError(f"{key} must be a list of numbers, got {val!r}")
+    return np.asarray(val, dtype=float)
+
+
+def parse_target(data: dict, *, source: str = "", default_name: str = "target") -> Target:
+    """Validate a parsed TOML table into a `Target` (see the module docstring)."""
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise TargetError(f"unknown key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
+    if data.get("topology", "chain") != "chain":
+        raise TargetError(f"topology must be 'chain' (the only one supported), got {data['topology']!r}")
+    responses = []
+    if "responses" in data:
+        if "K_max" in data or "T_max" in data:
+            raise TargetError("give either K_max/T_max or [[responses]], not both")
+        if not isinstance(data["responses"], list):
+            raise TargetError("responses must be an array of tables ([[responses]])")
+        for k, r in enumerate(data["responses"]):
+            if not isinstance(r, dict):
+                raise TargetError("responses must be an array of tables ([[responses]])")
+            bad = set(r) - _RESPONSE_KEYS
+            if bad:
+                raise TargetError(f"responses[{k}]: unknown key(s) {sorted(bad)}; known: {sorted(_RESPONSE_KEYS)}")
+            for key in ("K_max", "T_max"):
+                if key not in r:
+                    raise TargetError(f"responses[{k}]: missing {key}")
+            try:
+                responses.append(ResponseTarget(K_max=_numbers(r, "K_max"), T_max=_numbers(r, "T_max"),
+                                                label=str(r.get("name", f"target {k + 1}"))))
+            except TargetError as exc:
+                raise TargetError(f"responses[{k}]: {exc}") from exc
+    else:
+        for key in ("K_max", "T_max"):
+            if key not in data:
+                raise TargetError(f"missing {key}")
+        responses.append(ResponseTarget(K_max=_numbers(data, "K_max"), T_max=_numbers(data, "T_max"),
+                                        label="target"))
+    if "thickness" in data:
+        if data["thickness"] != "free":
+            raise TargetError(f"thickness must be \"free\" (or give thickness_mm), got {data['thickness']!r}")
+        if "thickness_mm" in data:
+            raise TargetError("give either thickness_mm or thickness = \"free\", not both")
+        thickness = None
+    elif "thickness_mm" in data:
+        thickness = _numbers(data, "thickness_mm")
+    else:
+        raise TargetError("missing thickness_mm (or thickness = \"free\")")
+    kwargs = {}
+    for key in ("seed", "population", "max_generations", "sigma0", "mode", "tube_law", "xi_map"):
+        if key in data:
+            kwargs[key] = data[key]
+    if "tube_radius_mm" in data:
+        v = data["tube_radius_mm"]
+        kwargs["tube_radius_mm"] = np.atleast_1d(_numbers(data, "tube_radius_mm") if isinstance(v, list)
+                                                 else np.asarray(v if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan, dtype=float))
+    if "bounds" in data:
+        if not isinstance(data["bounds"], dict):
+            raise TargetError("bounds must be a table ([bounds])")
+        kwargs["bounds"] = data["bounds"]
+    if "alpha" in data:
+        kwargs["alpha"] = tuple(_numbers(data, "alpha").tolist())
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise TargetError(f"name must be a string, got {name!r}")
+    return Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source, **kwargs)
