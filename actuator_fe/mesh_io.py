@@ -156,7 +156,7 @@ def read_msh_arrays(path: str | Path) -> MeshArrays:
     """
     import meshio
 
-    m = meshio.read(str(path))
+    m = meshio.read(str(path), file_format="gmsh")
     names = {(int(tag), int(dim)): name for name, (tag, dim) in
              ((n, v[:2]) for n, v in m.field_data.items())}
     if "gmsh:physical" not in m.cell_data:

@@ -12,6 +12,7 @@ a gmsh ``.msh`` (format 4.1) with a JSON sidecar holding ``symmetry`` and ``meta
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass
 import math
 from pathlib import Path
 
@@ -73,6 +74,7 @@ def _generate(gmsh, *, seed: int = 0) -> None:
     gmsh.option.setNumber("Mesh.ElementOrder", 1)
     gmsh.option.setNumber("Mesh.RandomSeed", seed)
     gmsh.option.setNumber("Mesh.Optimize", 1)
+    gmsh.option.setNumber("Mesh.OptimizeNetgen", 1)
     try:
         gmsh.model.mesh.generate(3)
         _scale_mesh_to_metres(gmsh)
@@ -123,6 +125,15 @@ def _model_arrays(gmsh) -> MeshArrays:
         raise MeshingError("tetrahedra reference unknown nodes")
     return MeshArrays(points=points, tetrahedra=np.concatenate(tets), volumes=volumes,
                       surfaces=surfaces, lines=lines)
+
+
+def _quality(gmsh) -> dict[str, float]:
+    """Shape quality of the tetrahedra (gmsh's gamma: 1 regular, 0 flat)."""
+    types, tags, _ = gmsh.model.mesh.getElements(3)
+    tags = np.concatenate([tg for ty, tg in zip(types, tags) if ty == _GMSH_TET])
+    q = np.asarray(gmsh.model.mesh.getElementQualities(tags, "gamma"))
+    return {"quality_gamma_min": float(q.min()), "quality_gamma_p01": float(np.quantile(q, 0.01)),
+            "quality_gamma_mean": float(q.mean())}
 
 
 def _write(gmsh, path: str | Path, tagged: TaggedMesh) -> Path:
@@ -263,7 +274,7 @@ def build_shell_mesh(inner_radius_m: float, outer_radius_m: float, size_m: float
         meta = {"kind": "shell", "octant": bool(octant), "inner_radius_m": A, "outer_radius_m": B,
                 "size_m": h, "seed": int(seed),
                 "cavity_volume_exact_m3": fraction * 4.0 / 3.0 * math.pi * A**3,
-                "solid_volume_exact_m3": fraction * 4.0 / 3.0 * math.pi * (B**3 - A**3)}
+                "solid_volume_exact_m3": fraction * 4.0 / 3.0 * math.pi * (B**3 - A**3), **_quality(gmsh)}
         symmetry = {"symmetry_x": 0, "symmetry_y": 1, "symmetry_z": 2} if octant else {}
         tagged = tagged_mesh_from_arrays(arrays, symmetry=symmetry, meta=meta)
         tagged.meta["cavity_volume_mesh_m3"] = enclosed_volume(tagged, "cavity")
@@ -271,3 +282,265 @@ def build_shell_mesh(inner_radius_m: float, outer_radius_m: float, size_m: float
         if path is not None:
             _write(gmsh, path, tagged)
     return tagged
+
+
+# ---------------------------------------------------------------------------------
+# The PneuNet actuator
+# ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True, kw_only=True)
+class MeshPreset:
+    """Element sizes of an actuator mesh [m]; the smallest applicable size wins.
+
+    Parameters
+    ----------
+    size_m : float
+        Background size, also the size in the Elite layer and in the end walls.
+    top_layer_size_m : float
+        Size in the Ecoflex top layer z in [2t + h, 3t + h] (the skin that stretches
+        most), capped at ``thickness / top_layer_elements``.
+    top_layer_elements : float
+        Least number of elements across the top-layer thickness.
+    chamber_region_size_m : float
+        Size in the Ecoflex between the chamber floor and ceiling (walls between
+        chambers, side walls).
+    channel_size_m : float
+        Size in a box around every channel (channels are 3 x 1.875 mm).
+    description : str
+        What the preset is for.
+    """
+
+    size_m: float
+    top_layer_size_m: float
+    top_layer_elements: float
+    chamber_region_size_m: float
+    channel_size_m: float
+    description: str = ""
+
+    def __post_init__(self):
+        for name in ("size_m", "top_layer_size_m", "top_layer_elements", "chamber_region_size_m", "channel_size_m"):
+            if not getattr(self, name) > 0:
+                raise MeshParameterError(f"{name} must be positive (got {getattr(self, name)!r})")
+
+
+def preset_family(size_m: float, top_layer_elements: float, description: str = "") -> MeshPreset:
+    """One member of the refinement family of the presets: every size scales with
+    ``size_m`` (top layer and chamber region 0.75, channels 0.4 of it)."""
+    return MeshPreset(size_m=size_m, top_layer_size_m=0.75 * size_m, top_layer_elements=top_layer_elements,
+                      chamber_region_size_m=0.75 * size_m, channel_size_m=0.4 * size_m,
+                      description=description)
+
+
+#: The named presets; sizes chosen by the mesh-convergence study (docs/fe-convergence.md).
+PRESETS: dict[str, MeshPreset] = {
+    "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks"),
+    "library": preset_family(4.0e-3, 1.0, "the shipped library"),
+    "fine": preset_family(3.0e-3, 1.5, "mesh-convergence studies"),
+    "finer": preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
+}
+
+#: Relative tolerance of the meshed cavity and material volumes against the exact ones.
+VOLUME_RTOL = 1e-9
+
+
+def get_preset(preset: str | MeshPreset) -> MeshPreset:
+    """The `MeshPreset` of a name in `PRESETS` (or the preset itself)."""
+    if isinstance(preset, MeshPreset):
+        return preset
+    try:
+        return PRESETS[preset]
+    except (KeyError, TypeError):
+        raise MeshParameterError(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})") from None
+
+
+def _add_box(occ, box, scale):
+    lo = np.asarray(box.lo) * scale
+    d = np.asarray(box.size) * scale
+    return occ.addBox(*lo, *d)
+
+
+def _box_field(gmsh, lo_mm, hi_mm, size_in, size_out):
+    f = gmsh.model.mesh.field.add("Box")
+    for key, value in zip(("XMin", "YMin", "ZMin"), lo_mm):
+        gmsh.model.mesh.field.setNumber(f, key, float(value))
+    for key, value in zip(("XMax", "YMax", "ZMax"), hi_mm):
+        gmsh.model.mesh.field.setNumber(f, key, float(value))
+    gmsh.model.mesh.field.setNumber(f, "VIn", float(size_in))
+    gmsh.model.mesh.field.setNumber(f, "VOut", float(size_out))
+    return f
+
+
+def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse", half: bool = True,
+                        path: str | Path | None = None, seed: int = 0) -> TaggedMesh:
+    """Tetrahedral mesh of the PneuNet actuator for one top-layer thickness.
+
+    Parameters
+    ----------
+    thickness_m : float
+        Top-layer thickness t [m], in [1.5, 4.0] mm.
+    preset : str or MeshPreset
+        A name in `PRESETS` (``coarse``, ``library``, ``fine``, ``finer``) or sizes.
+    half : bool
+        True: the half model y >= 0 with the symmetry boundary ``symmetry`` (roller in
+        y). False: the full model (to test the symmetry).
+    path : str or Path, optional
+        Also write the mesh there (``.msh`` plus a ``.json`` sidecar).
+    seed : int
+        gmsh's random seed.
+
+    Returns
+    -------
+    TaggedMesh
+        Subdomains ``ecoflex`` and ``elite``; boundaries ``cavity``, ``clamp`` (x = 0,
+        both materials) and, for the half model, ``symmetry``; edge ``bottom_edge``
+        (nodes of the line y = 0, z = 0, ordered by x). ``meta`` holds the geometry,
+        the preset, and the exact and meshed volumes [m^3].
+
+    Raises
+    ------
+    actuator_fe.geometry.GeometryError
+        If the thickness is out of range.
+    MeshingError
+        If gmsh fails or the meshed cavity or material volumes differ from the exact
+        ones by more than `VOLUME_RTOL` (relative).
+    """
+    from actuator_fe.geometry import ActuatorGeometry
+
+    geo = ActuatorGeometry(thickness_m=thickness_m)
+    sizes = get_preset(preset)
+    s = 1.0 / _MM  # metres -> mm for the CAD model
+    t_mm = geo.thickness_m * s
+    L, W2, H, zb = geo.length_m * s, geo.width_m / 2 * s, geo.height_m * s, geo.bottom_thickness_m * s
+    with _gmsh_session("pneunet") as gmsh:
+        occ = gmsh.model.occ
+        # the half model y >= 0; the full model is it and its mirror image, fragmented,
+        # so that the line y = 0 on the bottom face is a curve of the geometry
+        elite = _add_box(occ, geo.elite_box(half=True), s)
+        eco = _add_box(occ, geo.ecoflex_box(half=True), s)
+        cavity = [(3, _add_box(occ, b, s)) for b in geo.cavity_boxes(half=True)]
+        cavity, _ = occ.fuse(cavity[:1], cavity[1:])
+        eco_cut, _ = occ.cut([(3, eco)], cavity)
+        parts = [(3, elite)] + eco_cut
+        if not half:
+            mirrored = occ.copy(parts)
+            occ.mirror(mirrored, 0, 1, 0, 0)
+            parts = parts + mirrored
+        occ.fragment(parts, [])
+        occ.synchronize()
+
+        vols = [t for _, t in gmsh.model.getEntities(3)]
+        elite_v = [v for v in vols if occ.getCenterOfMass(3, v)[2] < zb]
+        eco_v = [v for v in vols if v not in elite_v]
+        tol = 1e-6  # mm
+        faces = {"cavity": [], "clamp": [], "symmetry": []}
+        for _, f in gmsh.model.getBoundary([(3, v) for v in vols], combined=True, oriented=False):
+            lo_hi = np.array(gmsh.model.getBoundingBox(2, abs(f))).reshape(2, 3)
+            lo_hi = lo_hi + np.array([[1e-7], [-1e-7]])  # gmsh pads boxes by 1e-7
+            flat = np.abs(lo_hi[1] - lo_hi[0]) < tol
+            at = lambda axis, value: flat[axis] and abs(lo_hi[0, axis] - value) < tol  # noqa: E731
+            if at(0, 0.0):
+                faces["clamp"].append(abs(f))
+            elif at(1, 0.0):
+                faces["symmetry"].append(abs(f))
+            elif not (at(0, L) or at(1, W2) or at(1, -W2) or at(2, 0.0) or at(2, H)):
+                faces["cavity"].append(abs(f))
+        bottom = []
+        for _, c in gmsh.model.getEntities(1):
+            lo_hi = np.array(gmsh.model.getBoundingBox(1, c)).reshape(2, 3)
+            if np.all(np.abs(lo_hi[:, 1:]) < tol + 1e-7):
+                bottom.append(c)
+        _add_group(gmsh, 3, eco_v, "ecoflex")
+        _add_group(gmsh, 3, elite_v, "elite")
+        _add_group(gmsh, 2, faces["cavity"], "cavity")
+        _add_group(gmsh, 2, faces["clamp"], "clamp")
+        if half:
+            _add_group(gmsh, 2, faces["symmetry"], "symmetry")
+        elif faces["symmetry"]:
+            raise MeshingError("the full model has outer faces on y = 0")
+        _add_group(gmsh, 1, bottom, "bottom_edge")
+
+        # sizes: background, top layer, chamber region, channels (all in mm)
+        h_top = min(sizes.top_layer_size_m, geo.thickness_m / sizes.top_layer_elements) * s
+        y0 = 0.0 if half else -W2
+        fields = [
+            _box_field(gmsh, (0, y0, zb + geo.chamber_height_m * s), (L, W2, H), h_top, sizes.size_m * s),
+            _box_field(gmsh, (0, y0, zb), (L, W2, zb + geo.chamber_height_m * s),
+                       sizes.chamber_region_size_m * s, sizes.size_m * s),
+        ]
+        pad = 0.5 * geo.channel_height_m * s
+        for b in geo.channel_boxes(half=half):
+            lo, hi = np.asarray(b.lo) * s - pad, np.asarray(b.hi) * s + pad
+            fields.append(_box_field(gmsh, lo, hi, sizes.channel_size_m * s, sizes.size_m * s))
+        fmin = gmsh.model.mesh.field.add("Min")
+        gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
+        gmsh.model.mesh.field.setAsBackgroundMesh(fmin)
+        _set_uniform_size(gmsh, sizes.size_m * s, min_factor=0.0)
+        _generate(gmsh, seed=seed)
+        arrays = _model_arrays(gmsh)
+
+        meta = {"kind": "actuator", "half": bool(half), "seed": int(seed),
+                "preset": preset if isinstance(preset, str) else "custom",
+                "preset_sizes_m": {k: v for k, v in vars(sizes).items() if k != "description"},
+                "geometry": geo.describe(),
+                "cavity_volume_exact_m3": geo.cavity_volume(half=half),
+                "ecoflex_volume_exact_m3": geo.ecoflex_volume(half=half),
+                "elite_volume_exact_m3": geo.elite_volume(half=half), **_quality(gmsh)}
+        tagged = tagged_mesh_from_arrays(arrays, symmetry={"symmetry": 1} if half else {}, meta=meta)
+        tagged.meta["cavity_volume_mesh_m3"] = enclosed_volume(tagged, "cavity")
+        for name in ("ecoflex", "elite"):
+            tagged.meta[f"{name}_volume_mesh_m3"] = subdomain_volume(tagged, name)
+        for name in ("cavity", "ecoflex", "elite"):
+            exact, meshed = tagged.meta[f"{name}_volume_exact_m3"], tagged.meta[f"{name}_volume_mesh_m3"]
+            if abs(meshed - exact) > VOLUME_RTOL * exact:
+                raise MeshingError(f"meshed {name} volume {meshed:.12e} m^3 differs from the exact "
+                                   f"{exact:.12e} m^3 (relative {meshed / exact - 1:.2e})")
+        if path is not None:
+            _write(gmsh, path, tagged)
+    return tagged
+
+
+# ---------------------------------------------------------------------------------
+# The committed meshes of meshes/ (read by the tests without gmsh)
+# ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True, kw_only=True)
+class MeshSpec:
+    """How one committed mesh is built: ``kind`` is ``actuator`` or ``shell``."""
+
+    name: str
+    kind: str
+    params: dict
+
+    def build(self, path: str | Path | None = None) -> TaggedMesh:
+        """Build the mesh (and write it to ``path`` when given)."""
+        if self.kind == "actuator":
+            return build_actuator_mesh(path=path, **self.params)
+        if self.kind == "shell":
+            return build_shell_mesh(path=path, **self.params)
+        raise MeshParameterError(f"kind must be 'actuator' or 'shell' (got {self.kind!r})")
+
+
+def _actuator_spec(t_mm: float, half: bool, preset: str) -> MeshSpec:
+    name = f"actuator_t{t_mm:.1f}_{'half' if half else 'full'}_{preset}"
+    return MeshSpec(name=name, kind="actuator",
+                    params={"thickness_m": t_mm * _MM, "preset": preset, "half": half})
+
+
+def _shell_spec(ratio: float, level: int) -> MeshSpec:
+    A = 10.0 * _MM  # the closed form is scale-free; a radius of the actuator's scale
+    B = ratio * A
+    return MeshSpec(name=f"shell_octant_ratio{ratio:.1f}_level{level}", kind="shell",
+                    params={"inner_radius_m": A, "outer_radius_m": B,
+                            "size_m": (B - A) / 2**level, "octant": True})
+
+
+#: The meshes committed in meshes/: coarse actuators (half models at the library's
+#: end and middle thicknesses, one full model for the symmetry test) and thick-shell
+#: octants at three sizes halving each time (B/A = 1.5 and 2, A = 10 mm).
+COMMITTED_MESHES: tuple[MeshSpec, ...] = (
+    _actuator_spec(1.5, True, "coarse"),
+    _actuator_spec(2.9, True, "coarse"),
+    _actuator_spec(4.0, True, "coarse"),
+    _actuator_spec(4.0, False, "coarse"),
+    *(_shell_spec(ratio, level) for ratio in (1.5, 2.0) for level in (1, 2, 3)),
+)

@@ -1,0 +1,53 @@
+"""`python -m actuator_fe meshes`: regenerate the committed meshes, or build others.
+
+Without ``--thickness`` it rebuilds every mesh of `actuator_fe.meshing.COMMITTED_MESHES`
+into ``--out`` (``make meshes`` writes them to ``meshes/``). With ``--thickness`` it
+builds actuator meshes for those thicknesses [mm] with ``--preset``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from actuator_fe.cli_base import UsageError
+
+HELP = "build gmsh meshes: the committed test meshes (default) or actuators for given thicknesses"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="output folder for the .msh/.json files")
+    parser.add_argument("--thickness", type=float, nargs="+", metavar="MM",
+                        help="top-layer thicknesses [mm] in [1.5, 4.0]; default: the committed set")
+    parser.add_argument("--preset", default="coarse", help="mesh preset for --thickness (default: coarse)")
+    parser.add_argument("--full", action="store_true", help="full model instead of the half model y >= 0")
+
+
+def _specs(args):
+    from actuator_fe.meshing import COMMITTED_MESHES, PRESETS, _actuator_spec
+
+    if args.thickness is None:
+        if args.preset != "coarse" or args.full:
+            raise UsageError("--preset and --full apply only with --thickness")
+        return list(COMMITTED_MESHES)
+    if args.preset not in PRESETS:
+        raise UsageError(f"--preset must be one of {', '.join(PRESETS)} (got {args.preset!r})")
+    for t in args.thickness:
+        if not 1.5 <= t <= 4.0:
+            raise UsageError(f"--thickness must be in [1.5, 4.0] mm (got {t:g})")
+    return [_actuator_spec(t, not args.full, args.preset) for t in args.thickness]
+
+
+def run(args) -> int:
+    specs = _specs(args)
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out {args.out} exists and is not a folder")
+    args.out.mkdir(parents=True, exist_ok=True)
+    for spec in specs:
+        t0 = time.perf_counter()
+        tagged = spec.build(path=args.out / f"{spec.name}.msh")
+        m = tagged.mesh
+        print(f"{spec.name}: {m.p.shape[1]} nodes, {m.t.shape[1]} tetrahedra, "
+              f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
