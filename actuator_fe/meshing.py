@@ -101,22 +101,20 @@ def _model_arrays(gmsh) -> MeshArrays:
                 return index[np.asarray(nodes, dtype=np.int64)].reshape(-1, nper)
         return np.zeros((0, nper), dtype=np.int64)
 
-    tets, volumes, surfaces, lines = [], {}, {}, {}
-    entity_range: dict[int, np.ndarray] = {}
-    n_tets = 0
-    for dim, ptag in gmsh.model.getPhysicalGroups():
-        name = gmsh.model.getPhysicalName(dim, ptag)
-        entities = gmsh.model.getEntitiesForPhysicalGroup(dim, ptag)
+    groups = [(dim, ptag, gmsh.model.getPhysicalName(dim, ptag),
+               [int(e) for e in gmsh.model.getEntitiesForPhysicalGroup(dim, ptag)])
+              for dim, ptag in gmsh.model.getPhysicalGroups()]
+    # tetrahedra in the order of their volume entities, as gmsh writes them to a file
+    tets, entity_range, n_tets = [], {}, 0
+    for e in sorted({e for dim, _, _, ents in groups if dim == 3 for e in ents}):
+        t = elements(3, e, _GMSH_TET, 4)
+        tets.append(t)
+        entity_range[e] = np.arange(n_tets, n_tets + len(t))
+        n_tets += len(t)
+    volumes, surfaces, lines = {}, {}, {}
+    for dim, _, name, entities in groups:
         if dim == 3:
-            sel = []
-            for e in entities:
-                if e not in entity_range:
-                    t = elements(3, e, _GMSH_TET, 4)
-                    tets.append(t)
-                    entity_range[e] = np.arange(n_tets, n_tets + len(t))
-                    n_tets += len(t)
-                sel.append(entity_range[e])
-            volumes[name] = np.concatenate(sel)
+            volumes[name] = np.concatenate([entity_range[e] for e in entities])
         elif dim == 2:
             surfaces[name] = np.concatenate([elements(2, e, _GMSH_TRIANGLE, 3) for e in entities])
         elif dim == 1:

@@ -1,0 +1,74 @@
+"""The PneuNet geometry of Table S1 (SPEC.md section 2): derived lengths and volumes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from actuator_fe.geometry import ActuatorGeometry, GeometryError
+
+MM = 1e-3
+
+
+def test_chamber_length_at_the_ends_of_the_range():
+    assert ActuatorGeometry(thickness_m=4.0 * MM).chamber_length_m == pytest.approx(4.0 * MM, rel=1e-12)
+    assert ActuatorGeometry(thickness_m=1.5 * MM).chamber_length_m == pytest.approx(5.25 * MM, rel=1e-12)
+
+
+def test_cavity_volume_is_the_papers_v0_at_4_mm():
+    g = ActuatorGeometry(thickness_m=4.0 * MM)
+    assert g.cavity_volume() == pytest.approx(4078.125 * MM**3, rel=1e-12)
+    assert g.cavity_volume(half=True) == pytest.approx(0.5 * 4078.125 * MM**3, rel=1e-12)
+
+
+@pytest.mark.parametrize("t_mm", [1.5, 2.1, 2.9, 4.0])
+def test_derived_lengths(t_mm):
+    g = ActuatorGeometry(thickness_m=t_mm * MM)
+    assert g.width_m == pytest.approx((16.5 + 4 * t_mm) * MM)
+    assert g.height_m == pytest.approx((7.5 + 3 * t_mm) * MM)
+    assert g.wall_thickness_m == g.bottom_thickness_m == pytest.approx(2 * t_mm * MM)
+    assert g.channel_height_m == pytest.approx(1.875 * MM)
+    x = g.chamber_x_ranges()
+    assert x.shape == (8, 2)
+    assert x[0, 0] == pytest.approx((2 * t_mm + 3.0) * MM)
+    np.testing.assert_allclose(np.diff(x[:, 0]), g.chamber_length_m + g.gap_m)
+    # symmetric in x: the last chamber ends t_w + d_c before the free end
+    assert g.length_m - x[-1, 1] == pytest.approx(x[0, 0])
+    ch = g.channel_x_ranges()
+    np.testing.assert_array_equal(ch[:, 0], x[:-1, 1])  # the boxes touch exactly
+    np.testing.assert_array_equal(ch[:, 1], x[1:, 0])
+
+
+@pytest.mark.parametrize("t_mm", [1.5, 2.9, 4.0])
+def test_volumes_add_up_to_the_outer_box(t_mm):
+    g = ActuatorGeometry(thickness_m=t_mm * MM)
+    for half in (True, False):
+        total = g.elite_volume(half) + g.ecoflex_volume(half) + g.cavity_volume(half)
+        assert total == pytest.approx(g.outer_box(half).volume, rel=1e-12)
+        assert sum(b.volume for b in g.cavity_boxes(half)) == pytest.approx(g.cavity_volume(half), rel=1e-12)
+    assert g.outer_box(half=False).volume == pytest.approx(2 * g.outer_box(half=True).volume)
+
+
+def test_cavity_boxes_lie_inside_the_ecoflex_and_above_the_elite():
+    g = ActuatorGeometry(thickness_m=2.9 * MM)
+    eco = g.ecoflex_box(half=False)
+    for b in g.cavity_boxes(half=False):
+        assert all(lo >= elo - 1e-15 for lo, elo in zip(b.lo, eco.lo))
+        assert all(hi <= ehi + 1e-15 for hi, ehi in zip(b.hi, eco.hi))
+        assert b.lo[2] == g.elite_box(half=False).hi[2]  # the floor is the interface
+        assert math.isclose(b.lo[1], -b.hi[1])  # centred at y = 0
+
+
+@pytest.mark.parametrize("bad", [1.0e-3, 4.5e-3, -2e-3, float("nan"), 2.9])
+def test_bad_thickness_is_an_error_naming_it(bad):
+    with pytest.raises(GeometryError, match="thickness"):
+        ActuatorGeometry(thickness_m=bad)
+    assert issubclass(GeometryError, ValueError)
+
+
+def test_geometry_is_frozen_and_keyword_only():
+    g = ActuatorGeometry(thickness_m=3e-3)
+    with pytest.raises(AttributeError):
+        g.thickness_m = 2e-3
+    with pytest.raises(TypeError):
+        ActuatorGeometry(3e-3)
