@@ -1,0 +1,88 @@
+"""`python -m actuator_fe library`: build the actuator library by FE (`make library`)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+from .cli_base import UsageError
+
+HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
+        "HDF5 file; resumable, parallel (local processes or a Dask cluster)")
+
+
+def add_arguments(parser) -> None:
+    from .build import DEFAULT_COUNT, DEFAULT_PRESET
+    from .library import DEFAULT_GRID_POINTS
+
+    parser.add_argument("--mesh", default=DEFAULT_PRESET, metavar="PRESET",
+                        help=f"mesh preset: coarse, library, fine (default {DEFAULT_PRESET})")
+    parser.add_argument("--out", default="library/actuators.h5", metavar="PATH",
+                        help="library file to write (default library/actuators.h5)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--thickness", nargs="+", type=float, metavar="T_MM",
+                       help="top-layer thicknesses [mm] in [1.5, 4.0]")
+    which.add_argument("--count", type=int, metavar="N",
+                       help=f"N thicknesses evenly spaced over [1.5, 4.0] mm (default {DEFAULT_COUNT})")
+    parser.add_argument("--workers", type=int, default=2, metavar="N",
+                        help="local worker processes (default 2; 0 runs in this process)")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="BLAS/PARDISO threads per worker (default: cores / workers; "
+                             "with --scheduler: the cluster's setting)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDR",
+                        help="run the tasks on a Dask distributed cluster at ADDR (tcp://host:port)")
+    parser.add_argument("--parts", default=None, metavar="DIR",
+                        help="folder of the per-thickness part files (default: <out folder>/.parts)")
+    parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
+                        help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
+    parser.add_argument("--figures", default=None, metavar="DIR",
+                        help="folder for the figures (default: <out folder>/figures)")
+    parser.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--source", choices=("fe", "synthetic"), default="fe",
+                        help="fe (default), or synthetic: analytic stand-in curves for testing the build")
+
+
+def _command_line() -> str:
+    return shlex.join(["python", "-m", "actuator_fe", *sys.argv[1:]])
+
+
+def run(args) -> int:
+    from .build import BuildError, plan_build, run_build, summary_table
+
+    if args.thickness is not None:
+        thicknesses = [t * 1e-3 for t in args.thickness]
+    else:
+        thicknesses = None
+    if args.workers < 0:
+        raise UsageError(f"--workers must be >= 0 (got {args.workers})")
+    if args.threads is not None and args.threads < 0:
+        raise UsageError(f"--threads must be >= 0 (got {args.threads})")
+    out = Path(args.out)
+    if out.suffix not in (".h5", ".hdf5"):
+        raise UsageError(f"--out must name an .h5 file (got {args.out})")
+    try:
+        plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
+                          source=args.source, parts_dir=args.parts, n_grid=args.grid,
+                          command=_command_line())
+        report = run_build(plan, workers=args.workers, threads=args.threads, scheduler=args.scheduler,
+                           progress=not args.no_progress)
+    except BuildError as exc:
+        raise UsageError(str(exc)) from None
+    print(summary_table(report), file=sys.stderr)
+    if report.path is None:
+        print("no thickness produced a usable curve; no library written", file=sys.stderr)
+        return 1
+    print(f"wrote {report.path}", file=sys.stderr)
+    if not args.no_figures:
+        from .plot_library import write_figures
+
+        figdir = Path(args.figures) if args.figures else report.path.parent / "figures"
+        for p in write_figures(report.path, figdir):
+            print(f"wrote {p}", file=sys.stderr)
+    if report.failed:
+        print(f"{len(report.failed)} thickness(es) failed (listed above); rerun to retry them",
+              file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,383 @@
+"""The library build: plan, part files, resumability, parallel and Dask execution,
+failures as results, CLI, leave-one-out, figures; and one coarse FE build end to end."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from actuator_fe import build as B
+from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
+from actuator_fe.library import RawCurve, read_library, synthetic_curves
+from actuator_fe.loo import holdout_errors, leave_one_out, subset_indices, subset_study
+from actuator_fe.parts import (PartFileError, find_part, fingerprint, part_name, read_part,
+                               write_part)
+
+REPO = Path(__file__).resolve().parent.parent
+SIX = list(np.linspace(1.5e-3, 4.0e-3, 6))
+
+# Attributes and meta keys that record when/how fast a build ran, not what it built.
+RUN_ATTRS = {"created", "command"}
+
+
+def _plan(tmp_path, thicknesses=SIX, out="lib.h5", **kw):
+    return B.plan_build(out=tmp_path / out, thicknesses_m=thicknesses, source="synthetic",
+                        parts_dir=tmp_path / "parts", n_grid=301, **kw)
+
+
+def assert_same_library(a_path, b_path):
+    """Two library files hold the same data: every dataset and attribute, time stamps
+    and run measurements (wall time, memory, host) aside."""
+    with h5py.File(a_path, "r") as a, h5py.File(b_path, "r") as b:
+        names_a, names_b = [], []
+        a.visit(names_a.append)
+        b.visit(names_b.append)
+        assert names_a == names_b
+        keys = set(a.attrs) | set(b.attrs)
+        for k in keys - RUN_ATTRS:
+            assert a.attrs[k] == b.attrs[k], k
+        for name in names_a:
+            oa, ob = a[name], b[name]
+            for k in set(oa.attrs) | set(ob.attrs):
+                if k in ("DIMENSION_LIST", "REFERENCE_LIST"):
+                    continue
+                va, vb = oa.attrs[k], ob.attrs[k]
+                if k == "meta":
+                    import json
+                    va, vb = (B.timing_free_meta(json.loads(v)) for v in (va, vb))
+                np.testing.assert_array_equal(va, vb, err_msg=f"{name}.{k}")
+            if isinstance(oa, h5py.Dataset):
+                np.testing.assert_array_equal(oa[()], ob[()], err_msg=name)
+
+
+# ------------------------------------------------------------------- plan ----
+def test_default_thicknesses_are_the_papers_22():
+    t = B.default_thicknesses()
+    assert t.size == 22 and t[0] == 1.5e-3 and t[-1] == 4.0e-3
+    np.testing.assert_allclose(np.diff(t), 2.5e-3 / 21)
+
+
+@pytest.mark.parametrize("bad", [[], [1.4e-3], [4.1e-3], [np.nan]])
+def test_bad_thickness_list_is_refused(bad, tmp_path):
+    with pytest.raises(B.BuildError, match="thickness"):
+        _plan(tmp_path, thicknesses=bad)
+
+
+def test_duplicates_merge_and_order(tmp_path):
+    plan = _plan(tmp_path, thicknesses=[4e-3, 2.9e-3, 0.0029, 1.5e-3])
+    assert plan.thicknesses_m == (1.5e-3, 2.9e-3, 4e-3)
+
+
+def test_count_and_list_are_exclusive(tmp_path):
+    with pytest.raises(B.BuildError, match="either"):
+        B.plan_build(out=tmp_path / "x.h5", thicknesses_m=SIX, count=3, source="synthetic")
+    with pytest.raises(B.BuildError, match="count"):
+        B.plan_build(out=tmp_path / "x.h5", count=1, source="synthetic")
+
+
+# ------------------------------------------------------------------ parts ----
+def test_part_round_trip_and_key(tmp_path):
+    (c,) = synthetic_curves([2.9e-3], n_points=17)
+    cfg = {"kind": "synthetic", "n_points": 17}
+    key = fingerprint(cfg)
+    path = write_part(tmp_path, c, key=key, config=cfg)
+    assert path.name == part_name(2.9e-3, key) == part_name(0.0029, key)
+    back = read_part(path, key=key)
+    for name in ("volume_change_m3", "pressure_Pa", "curvature_per_m", "converged"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(c, name))
+    assert back.stop_reason == c.stop_reason and back.meta == c.meta
+    with pytest.raises(PartFileError, match="configuration"):
+        read_part(path, key="0" * 16)
+    # another configuration does not find it; no temporary files are left behind
+    assert find_part(tmp_path, 2.9e-3, fingerprint({**cfg, "n_points": 18})) is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".gitignore", path.name])
+
+
+def test_a_corrupt_part_is_recomputed(tmp_path):
+    plan = _plan(tmp_path, thicknesses=[2e-3, 3e-3])
+    B.run_build(plan, workers=0, progress=False, log=lambda s: None)
+    victim = plan.parts_dir / part_name(2e-3, plan.key)
+    victim.write_bytes(b"garbage")
+    report = B.run_build(plan, workers=0, progress=False, log=lambda s: None)
+    assert [o.from_part for o in report.outcomes] == [False, True]
+    assert read_part(victim, key=plan.key).thickness_m == 2e-3
+
+
+def test_settings_change_does_not_reuse_parts(tmp_path):
+    a = _plan(tmp_path, thicknesses=[2e-3])
+    B.run_build(a, workers=0, progress=False, log=lambda s: None)
+    b = B.BuildPlan(thicknesses_m=(2e-3,), config={**a.config, "n_points": 50}, task_fn=B.synthetic_task,
+                    out=tmp_path / "b.h5", parts_dir=a.parts_dir, n_grid=301)
+    assert b.key != a.key
+    report = B.run_build(b, workers=0, progress=False, log=lambda s: None)
+    assert report.n_reused == 0 and report.outcomes[0].curve.volume_change_m3.size == 50
+
+
+# -------------------------------------------------------------- resuming ----
+def test_subset_then_full_equals_uninterrupted(tmp_path):
+    full = _plan(tmp_path / "a", out="lib.h5")
+    B.run_build(full, workers=0, progress=False, log=lambda s: None)
+    sub = _plan(tmp_path / "b", thicknesses=SIX[::2], out="lib.h5")
+    r1 = B.run_build(sub, workers=0, progress=False, log=lambda s: None)
+    assert r1.ok and read_library(r1.path).thickness_m.size == 3
+    rest = _plan(tmp_path / "b", out="lib.h5")
+    r2 = B.run_build(rest, workers=2, progress=False, log=lambda s: None)
+    assert r2.n_reused == 3 and r2.ok
+    assert_same_library(full.out, rest.out)
+
+
+def test_killed_build_resumes_to_the_same_library(tmp_path):
+    """SIGKILL a build (its whole process group) after its first finished thickness;
+    the rerun keeps that part, computes the rest, and writes what an uninterrupted
+    build writes."""
+    script = textwrap.dedent(f"""
+        import numpy as np
+        from actuator_fe import build as B
+        plan = B.plan_build(out={str(tmp_path / 'k' / 'lib.h5')!r}, thicknesses_m=np.linspace(1.5e-3, 4e-3, 6),
+                            source="synthetic", parts_dir={str(tmp_path / 'k' / 'parts')!r}, n_grid=301,
+                            options={{"delay_s": 1.5}})
+        B.run_build(plan, workers=1, progress=False, log=print)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    parts = tmp_path / "k" / "parts"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(parts.glob("t*.npz")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    kept = list(parts.glob("t*.npz"))
+    assert 1 <= len(kept) < 6, proc.stdout.read()
+    assert not (tmp_path / "k" / "lib.h5").exists()
+    assert not [p for p in parts.iterdir() if p.suffix == ".tmp"]
+    resumed = _plan(tmp_path / "k", out="lib.h5")
+    assert resumed.parts_dir == parts.parent / "parts"
+    resumed = B.BuildPlan(**{**resumed.__dict__, "parts_dir": parts})
+    report = B.run_build(resumed, workers=0, progress=False, log=lambda s: None)
+    assert report.n_reused == len(kept) and report.ok
+    ref = _plan(tmp_path / "ref", out="lib.h5")
+    B.run_build(ref, workers=0, progress=False, log=lambda s: None)
+    assert_same_library(ref.out, resumed.out)
+
+
+# ---------------------------------------------------------- failures, log ----
+def test_a_failed_thickness_is_recorded_and_retried(tmp_path):
+    plan = _plan(tmp_path, options={"fail_mm": [2.5]})
+    lines = []
+    report = B.run_build(plan, workers=0, progress=False, log=lines.append)
+    assert not report.ok and [o.thickness_m for o in report.failed] == [SIX[2]]
+    lib = read_library(report.path)
+    assert lib.thickness_m.size == 5
+    assert lib.attrs["build"]["failed"][0]["thickness_m"] == SIX[2]
+    assert any("FAILED" in s and "2.5000" in s for s in lines) and len(lines) == 6
+    again = B.BuildPlan(**{**plan.__dict__, "options": {}})
+    lines.clear()
+    report = B.run_build(again, workers=0, progress=False, log=lines.append)
+    assert report.ok and report.n_reused == 5 and len(lines) == 6
+    assert read_library(report.path).thickness_m.size == 6
+
+
+def test_an_unusable_curve_is_a_result_not_a_crash(tmp_path):
+    c = RawCurve(thickness_m=2e-3, volume_change_m3=[0.0, 1e-9], pressure_Pa=[0.0, 10.0],
+                 curvature_per_m=[0.0, 0.1], converged=[True, True], stop_reason="increment_below_minimum")
+    assert "2 converged points" in B._usable(c)
+
+
+def test_log_line_per_thickness(tmp_path):
+    lines = []
+    B.run_build(_plan(tmp_path, thicknesses=SIX[:2]), workers=0, progress=False, log=lines.append)
+    assert len(lines) == 2
+    assert lines[0].startswith("t = 1.5000 mm: 200 points") and "stop: K=2 reached" in lines[0]
+
+
+# ---------------------------------------------------------------- parallel ----
+def test_workers_give_the_same_library_as_serial(tmp_path):
+    a = _plan(tmp_path / "a")
+    b = _plan(tmp_path / "b")
+    B.run_build(a, workers=0, progress=False, log=lambda s: None)
+    report = B.run_build(b, workers=2, threads=1, progress=False, log=lambda s: None)
+    assert report.ok and len({o.curve.meta["pid"] for o in report.outcomes}) >= 1
+    assert all(o.curve.meta["pid"] != os.getpid() for o in report.outcomes)
+    assert_same_library(a.out, b.out)
+
+
+@pytest.fixture(scope="module")
+def local_cluster():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None,
+                                       protocol="tcp", silence_logs=40)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_dask_cluster_synthetic(tmp_path, local_cluster):
+    a = _plan(tmp_path / "a")
+    b = _plan(tmp_path / "b")
+    B.run_build(a, workers=0, progress=False, log=lambda s: None)
+    report = B.run_build(b, scheduler=local_cluster.scheduler_address, progress=False, log=lambda s: None)
+    assert report.ok and report.workers == -1
+    assert_same_library(a.out, b.out)
+
+
+# --------------------------------------------------------------------- CLI ----
+def _cli(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "actuator_fe", "library", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--thickness", "1.0"], "outside [1.5, 4.0] mm"),
+    (["--count", "1"], "count must be"),
+    (["--workers", "-1"], "--workers"),
+    (["--out", "x.txt"], "--out"),
+    (["--mesh", "nonesuch", "--thickness", "2"], "unknown mesh preset"),
+])
+def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
+    r = _cli("--out", str(tmp_path / "l.h5"), *args, "--no-figures")
+    assert r.returncode == 2, r.stderr
+    assert msg in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_cli_synthetic_build_with_figures(tmp_path):
+    out = tmp_path / "lib" / "actuators.h5"
+    r = _cli("--source", "synthetic", "--count", "5", "--out", str(out), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    assert "library:" in r.stderr and "100%" in r.stderr  # the tqdm bar
+    assert r.stderr.count("t = ") == 5 and "peak RSS" in r.stderr
+    lib = read_library(out)
+    assert lib.attrs["source"] == "synthetic" and "actuator_fe library" in lib.attrs["command"]
+    figs = sorted(p.name for p in (out.parent / "figures").glob("*.png"))
+    assert figs == ["family_normalised.png", "family_si.png", "leave_one_out.png",
+                    "plateau_and_range.png", "surfaces.png"]
+    assert (out.parent / ".parts" / ".gitignore").read_text().strip().endswith("*")
+    r2 = _cli("--source", "synthetic", "--count", "5", "--out", str(out), "--no-figures")
+    assert r2.returncode == 0 and "5 kept, 0 computed" in r2.stderr
+
+
+# ------------------------------------------------------------ leave-one-out ----
+def _affine_in_t(ts, n=400):
+    rows_P, rows_K = [], []
+    dV = np.linspace(0, 2.0, n)
+    for t in ts:
+        s = t * 1e3
+        rows_P.append((0.5 + 0.2 * s) * np.tanh(dV / 0.1) + 0.05 * s * dV)
+        rows_K.append((1.2 - 0.1 * s) * dV)
+    return np.asarray(ts), dV, np.array(rows_P), np.array(rows_K)
+
+
+def test_leave_one_out_is_exact_for_curves_affine_in_t():
+    errs = leave_one_out(*_affine_in_t(np.linspace(1.5e-3, 4e-3, 7)))
+    assert len(errs) == 5
+    assert max(e.P_rel for e in errs) < 1e-12 and max(e.K_rel for e in errs) < 1e-12
+
+
+def test_holdout_error_of_a_quadratic_in_t_matches_the_interpolation_error():
+    """P = a(dV) t^2: linear interpolation between t0 and t1 errs by a (t - t0)(t1 - t) ."""
+    t = np.linspace(1.5e-3, 4e-3, 5)
+    dV = np.linspace(0, 1, 101)
+    a = 1.0 + dV
+    P = (t[:, None] * 1e3) ** 2 * a[None, :]
+    K = np.tile(dV, (t.size, 1))
+    (e,) = holdout_errors(t, dV, P, K, [0, 1, 3, 4])
+    h = (t[3] - t[1]) * 1e3 / 2
+    expect = h * h * a.max()
+    assert e.P_abs == pytest.approx(expect, rel=1e-9)
+    assert e.P_rel == pytest.approx(expect / np.ptp(P[2]), rel=1e-9) and e.K_rel < 1e-12
+
+
+def test_subset_indices_keep_both_ends():
+    assert subset_indices(22, 3) == list(range(0, 22, 3))
+    assert subset_indices(22, 2) == list(range(0, 22, 2)) + [21]
+    errs = subset_study(*_affine_in_t(np.linspace(1.5e-3, 4e-3, 22)), 3)
+    assert len(errs) == 22 - 8
+
+
+def test_holdout_uses_the_common_valid_range():
+    t, dV, P, K = _affine_in_t(np.linspace(1.5e-3, 4e-3, 3))
+    P[0, 300:] = K[0, 300:] = np.nan  # the left neighbour ends early
+    (e,) = holdout_errors(t, dV, P, K, [0, 2])
+    assert e.dV_checked == pytest.approx(dV[299]) and e.dV_max == pytest.approx(dV[-1])
+
+
+# --------------------------------------------------------- FE, end to end ----
+def _fe_ready():
+    try:
+        import actuator_fe.meshing as m
+        import actuator_fe.solver  # noqa: F401
+    except ImportError as exc:
+        return f"FE stage not importable: {exc}"
+    if not hasattr(m, "build_actuator_mesh"):
+        return "actuator_fe.meshing.build_actuator_mesh missing"
+    return ""
+
+
+COARSE = [1.5e-3, 2.75e-3, 4.0e-3]
+
+
+@pytest.fixture(scope="module")
+def coarse_build(tmp_path_factory, local_cluster):
+    """A coarse FE library of three thicknesses: two of them computed on a Dask
+    LocalCluster, the third by a local worker process resuming from those parts."""
+    reason = _fe_ready()
+    if reason:
+        pytest.skip(reason)
+    root = tmp_path_factory.mktemp("coarse")
+    lines = []
+    dask_plan = B.plan_build(out=root / "dask.h5", thicknesses_m=COARSE[::2], preset="coarse",
+                             parts_dir=root / "parts")
+    dask_report = B.run_build(dask_plan, scheduler=local_cluster.scheduler_address, progress=False,
+                              log=lines.append)
+    plan = B.plan_build(out=root / "lib" / "actuators.h5", thicknesses_m=COARSE, preset="coarse",
+                        parts_dir=root / "parts", command="pytest coarse build")
+    report = B.run_build(plan, workers=1, threads=1, progress=False, log=lines.append)
+    return dask_report, report, lines
+
+
+def test_coarse_fe_build_through_dask_then_local(coarse_build):
+    dask_report, report, lines = coarse_build
+    assert dask_report.ok, B.summary_table(dask_report)
+    assert report.ok, B.summary_table(report)
+    assert report.n_reused == 2 and not report.outcomes[1].from_part
+    assert len(lines) == 2 + 3
+    lib = read_library(report.path)
+    np.testing.assert_allclose(lib.thickness_m, COARSE)
+    assert lib.attrs["source"] == "fe" and lib.attrs["mesh"]["preset"] == "coarse"
+    assert lib.attrs["solver"]["residual_tol"] > 0 and "ecoflex" in lib.attrs["materials"]
+    assert lib.attrs["command"] == "pytest coarse build"
+    assert all(s["n_dofs"] > 0 for s in lib.attrs["mesh"]["sizes"])
+    for c in lib.raw:
+        assert c.meta["n_dofs"] > 0 and c.stop_reason
+
+
+def _plateaus(lib):
+    return np.array([c.plateau_pressure_Pa() for c in lib.raw])
+
+
+def _K_at(lib, dV):
+    return lib.interpolator().curves(lib.thickness_m).curvature(np.full(lib.thickness_m.shape, dV))
+
+
+def test_coarse_fe_library_trends(coarse_build):
+    """Physics of the paper: thicker tops give a higher plateau and bend less per volume."""
+    lib = read_library(coarse_build[1].path)
+    plateau = _plateaus(lib)
+    assert np.all(np.isfinite(plateau)) and np.all(np.diff(plateau) > 0), plateau
+    dV = 0.5 * lib.dV_max.min()
+    assert np.all(np.diff(_K_at(lib, dV)) < 0)
+    from actuator_fe.library import default_library_path
+    shipped_path = default_library_path()
+    if shipped_path.is_file():  # loosely like the shipped (library-preset) library
+        shipped = read_library(shipped_path)
+        s_plateau = np.interp(lib.thickness_m, shipped.thickness_m, _plateaus(shipped))
+        np.testing.assert_allclose(plateau, s_plateau, rtol=0.25)
+        assert np.all(np.diff(_K_at(shipped, dV)) < 0)
