@@ -10,11 +10,16 @@ The maximum and its time are refined below the grid spacing:
 
 - a smooth maximum by the vertex of the parabola through the grid maximum and its two
   neighbours (error O(h^3) in the value);
-- a kink: the first actuator's inflow jumps when the input pulse ends, so K_1 peaks with a
-  corner at T = T_input, which a parabola rounds off (an O(h |dK/dT|) error). When a known
-  kink time (``kinks``, the pulse's end) lies within the grid maximum's bracket, the peak
-  is taken at the kink, with the value extrapolated quadratically from each side and
-  averaged, whenever that exceeds the grid maximum.
+- a kink: the inflow of an actuator fed by the source jumps when the input pulse ends, so
+  it peaks with a corner at T = T_input, which a parabola rounds off (an O(h |dK/dT|)
+  error). When a known kink time (``kinks``, the pulse's end) lies within the grid
+  maximum's bracket, the peak of such an actuator (``kink_mask``) is taken at the kink,
+  with the value extrapolated quadratically from each side and averaged, whenever that
+  exceeds the grid maximum. Actuators further down have a continuous inflow there.
+
+What no refinement can recover is a feature narrower than the grid: after the pulse, an
+actuator behind a fast tube (large xi) turns round on a time scale of about 1/xi.
+`design.evaluate` chooses the grid for that (see ``DEFAULT_N_OUT`` there).
 
 Threshold time tau is integrated with the crossings located by linear interpolation.
 """
@@ -79,7 +84,7 @@ def _lagrange(x0, x1, x2, y0, y1, y2, x):
     return l0 * y0 + l1 * y1 + l2 * y2
 
 
-def refine_peaks(T, K, kinks=None):
+def refine_peaks(T, K, kinks=None, kink_mask=None):
     """Peak value and time of each response, refined between grid points.
 
     Parameters
@@ -91,6 +96,9 @@ def refine_peaks(T, K, kinks=None):
     kinks : ndarray, shape (n_sys,), optional
         A time per system where the responses may have a corner (the end of the input
         pulse, T_input) [1].
+    kink_mask : ndarray of bool, shape (n_act,), optional
+        Which actuators can have that corner: those fed directly by the source (their
+        inflow jumps with the input). Default: all.
 
     Returns
     -------
@@ -100,6 +108,11 @@ def refine_peaks(T, K, kinks=None):
     K = np.asarray(K, dtype=float)
     if K.ndim != 3 or K.shape[1] != T.size:
         raise ValueError(f"K must have shape (n_sys, n_T={T.size}, n_act), got {K.shape}")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return _refine_peaks(T, K, kinks, kink_mask)
+
+
+def _refine_peaks(T, K, kinks, kink_mask):
     n_T = T.size
     Kf = np.where(np.isfinite(K), K, -np.inf)
     i = np.argmax(Kf, axis=1)                                   # (n_sys, n_act)
@@ -118,6 +131,8 @@ def refine_peaks(T, K, kinks=None):
     if kinks is not None:
         tk = np.broadcast_to(np.asarray(kinks, dtype=float).reshape(-1, 1), i.shape)
         near = (tk > x0) & (tk < x2) & interior
+        if kink_mask is not None:
+            near &= np.asarray(kink_mask, bool)[None, :]
         smooth &= ~near
         # One-sided quadratic extrapolation to the kink from the three grid points at or
         # before it and the three after it.
@@ -133,6 +148,7 @@ def refine_peaks(T, K, kinks=None):
         t_best = np.where(take, tk, t_best)
     xv, yv = _parabola_vertex(x0, x1, x2, y0, y1, y2)
     use = smooth & np.isfinite(yv) & (yv >= k_grid)
+    k_best = np.where(np.isfinite(k_best), k_best, np.nan)  # an all-NaN response
     k_best = np.where(use, yv, k_best)
     t_best = np.where(use, xv, t_best)
     return k_best, t_best
@@ -170,7 +186,8 @@ def time_above(T, K, threshold):
     return np.sum(h * frac, axis=1)
 
 
-def objective(T, K, K_target, T_target, *, weight=TAU_WEIGHT, kinks=None) -> ObjectiveTerms:
+def objective(T, K, K_target, T_target, *, weight=TAU_WEIGHT, kinks=None,
+              kink_mask=None) -> ObjectiveTerms:
     """The paper's objective for a population of responses.
 
     Parameters
@@ -185,6 +202,8 @@ def objective(T, K, K_target, T_target, *, weight=TAU_WEIGHT, kinks=None) -> Obj
         w, the weight of the time above threshold.
     kinks : ndarray, shape (n_sys,), optional
         Known corner time of each system's responses (the pulse end T_input) [1].
+    kink_mask : ndarray of bool, shape (n_act,), optional
+        The actuators fed directly by the source, the only ones with that corner.
 
     Returns
     -------
@@ -194,7 +213,7 @@ def objective(T, K, K_target, T_target, *, weight=TAU_WEIGHT, kinks=None) -> Obj
     n_sys, _, n_act = K.shape
     Kt = np.broadcast_to(np.asarray(K_target, dtype=float), (n_sys, n_act))
     Tt = np.broadcast_to(np.asarray(T_target, dtype=float), (n_sys, n_act))
-    k_max, t_max = refine_peaks(T, K, kinks)
+    k_max, t_max = refine_peaks(T, K, kinks, kink_mask)
     dK = Kt - k_max
     dT = Tt - t_max
     d = np.hypot(dK, dT)

@@ -1,0 +1,95 @@
+"""Benchmark of the designer (not a test): fig5a and fig5e, wall time and quality.
+
+    python bench/bench_design.py [--library PATH] [--seeds 1 2 3] [--maps log linear]
+                                 [--targets fig5a fig5e] [--population 50]
+
+Prints, per run: target, xi map, seed, wall time (total and to convergence), generations
+(total and to convergence), evaluations, final Z and every d_i. Uses the shipped library
+(library/actuators.h5) when it exists, otherwise a synthetic one written to a temporary
+folder (and says so: synthetic numbers are not the paper's physics). Targets of issue 5:
+fig5a converged within 10 s on 2 cores; every d_i <= 0.05 on the shipped library. The
+paper reports convergence after 80 (fig5a) and 60 (fig5e) iterations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+PAPER_ITERATIONS = {"fig5a": 80, "fig5e": 60}
+
+
+def main(argv=None) -> int:
+    from actuator_fe.library import default_library_path, file_sha256, read_library, write_synthetic_library
+    from design.evaluate import build_problem
+    from design.solve import settings_for, solve
+    from design.targets import load_target
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--library")
+    ap.add_argument("--targets", nargs="+", default=["fig5a", "fig5e"])
+    ap.add_argument("--maps", nargs="+", default=None, help="xi maps to run (default: the target's)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=None, help="default: the target's seed")
+    ap.add_argument("--population", type=int, default=None)
+    ap.add_argument("--max-generations", type=int, default=None)
+    args = ap.parse_args(argv)
+
+    tmp = None
+    if args.library:
+        path, kind = Path(args.library), "given"
+    elif default_library_path().is_file():
+        path, kind = default_library_path(), "shipped"
+    else:
+        tmp = tempfile.TemporaryDirectory()
+        path = write_synthetic_library(Path(tmp.name) / "synthetic.h5")
+        kind = "SYNTHETIC (library/actuators.h5 does not exist yet)"
+    lib = read_library(path)
+    interp = lib.interpolator()
+    print(f"library: {path} [{kind}] sha256 {file_sha256(path)[:12]}")
+    print(f"{'target':7s} {'map':6s} {'seed':>4s} {'wall_s':>7s} {'conv_s':>7s} {'gens':>5s} "
+          f"{'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s}  d_i")
+    rows = []
+    for name in args.targets:
+        base = load_target(name)
+        for xi_map in (args.maps or [base.xi_map]):
+            for seed in (args.seeds or [base.seed]):
+                changes = {"xi_map": xi_map, "seed": seed}
+                if args.population:
+                    changes["population"] = args.population
+                if args.max_generations:
+                    changes["max_generations"] = args.max_generations
+                problem = build_problem(base.replace(**changes), interp)
+                t0 = time.perf_counter()
+                d = solve(problem, settings_for(problem))
+                wall = time.perf_counter() - t0
+                o = d.optimisation
+                di = d.evaluation.terms[0].d[0]
+                rows.append((name, xi_map, seed, wall, o, d.evaluation.Z[0], di))
+                print(f"{name:7s} {xi_map:6s} {seed:4d} {wall:7.1f} {o.converged_wall_s:7.1f} "
+                      f"{o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
+                      f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f}  "
+                      + " ".join(f"{v:.3f}" for v in di), flush=True)
+    if len(rows) > 1:
+        print("\nmeans over seeds:")
+        keys = sorted({(r[0], r[1]) for r in rows})
+        for name, xi_map in keys:
+            sel = [r for r in rows if r[0] == name and r[1] == xi_map]
+            print(f"  {name:7s} {xi_map:6s}: Z = {np.mean([r[5] for r in sel]):.4f} "
+                  f"(min {np.min([r[5] for r in sel]):.4f}, max {np.max([r[5] for r in sel]):.4f}), "
+                  f"generations to converge {np.mean([r[4].converged_generation for r in sel]):.0f}, "
+                  f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s, "
+                  f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
+    if tmp is not None:
+        tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""`python -m design run TARGET`: CMA-ES inverse design into results/<name>/.
+
+Writes ``design.json``, ``system.toml`` (the network's format: ``python -m network
+simulate system.toml`` reproduces the response), ``response.png`` and ``convergence.png``
+(single target) or ``pareto.png`` (two targets), and pycma's data files under
+``cma/``. One progress line per generation goes to stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from actuator_fe.cli_base import UsageError
+
+HELP = "inverse design of tubes and input pulse for a target (a shipped name or a TOML file)"
+
+
+def add_arguments(parser):
+    parser.add_argument("target", help="shipped target name (fig5a, fig5e, s14, s14-free, fig6) "
+                                       "or a path to a target TOML file")
+    parser.add_argument("--out", help="output folder (default: results/<name>)")
+    parser.add_argument("--library", help="actuator library .h5 (default: the shipped library/actuators.h5)")
+    parser.add_argument("--seed", type=int, help="override the target's seed")
+    parser.add_argument("--population", type=int, help="override the population size (default 50)")
+    parser.add_argument("--max-generations", type=int, help="override the generation limit")
+    parser.add_argument("--xi-map", choices=("log", "linear"), help="map of xi (or tube length) onto [0, 1]")
+    parser.add_argument("--mode", choices=("paper", "physical"),
+                        help="paper: optimise constant xi; physical: optimise tube lengths (minor-loss law)")
+    parser.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
+
+
+def resolve_library(arg):
+    """--library or the shipped default; UsageError if missing."""
+    from actuator_fe.library import default_library_path
+
+    path = Path(arg) if arg else default_library_path()
+    if not path.is_file():
+        hint = "" if arg else " (build it with `make library`, or pass --library PATH)"
+        raise UsageError(f"library file {path} does not exist{hint}")
+    return path
+
+
+def load_problem(args):
+    """Target (with the command-line overrides), library and problem."""
+    from actuator_fe.library import file_sha256, read_library
+    from design.evaluate import build_problem
+    from design.targets import load_target
+
+    target = load_target(args.target)
+    changes = {}
+    for key, attr in (("seed", "seed"), ("population", "population"),
+                      ("max_generations", "max_generations"), ("xi_map", "xi_map"), ("mode", "mode")):
+        v = getattr(args, attr, None)
+        if v is not None:
+            changes[key] = v
+    if changes:
+        target = target.replace(**changes)
+    library_path = resolve_library(args.library)
+    library = read_library(library_path)
+    problem = build_problem(target, library.interpolator())
+    return problem, library_path, file_sha256(library_path)
+
+
+def _progress(quiet, prefix=""):
+    if quiet:
+        return None
+
+    def show(gen, best, sigma):
+        print(f"{prefix}generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
+              file=sys.stderr, flush=True)
+    return show
+
+
+def _panels(design, physical=True):
+    p = design.problem
+    panels = []
+    T = np.asarray(design.response.T)
+    for k, r in enumerate(p.target.responses):
+        dashed = None
+        if physical and design.physical is not None and design.physical.possible:
+            dashed = np.asarray(design.physical.response.K)[k]
+        title = f"{p.target.name}" + (f" - {r.label}" if p.n_resp > 1 else "") + \
+            f": Z = {design.evaluation.Z_resp[0, k]:.4f}" + \
+            ("  (dashed: lengths re-simulated with the minor-loss law)" if dashed is not None else "")
+        panels.append({"T": T, "K": np.asarray(design.response.K)[k], "K_target": r.K_max,
+                       "T_target": r.T_max, "title": title, "dashed": dashed})
+    return panels
+
+
+def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
+    """design.json, system.toml (and system-physical.toml), response.png, convergence.png."""
+    from actuator_fe.library import default_library_path
+    from design import plots
+    from design.results_io import design_record, system_toml, write_json, write_text_atomic
+
+    rec = design_record(design, library_path=library_path, library_sha256=library_sha)
+    if extra:
+        rec.update(extra)
+    lib_for_toml = None if Path(library_path).resolve() == default_library_path().resolve() else library_path
+    p = design.problem
+    files = {}
+    for k in range(p.n_resp):
+        suffix = "" if p.n_resp == 1 else f"-{k + 1}"
+        write_text_atomic(out / f"system{suffix}.toml", system_toml(design, library_path=lib_for_toml, k=k))
+        files[f"system{suffix}"] = f"system{suffix}.toml"
+        if p.mode == "paper" and design.physical is not None and design.physical.possible:
+            write_text_atomic(out / f"system{suffix}-physical.toml",
+                              system_toml(design, library_path=lib_for_toml, k=k, physical=True))
+            files[f"system{suffix}_physical"] = f"system{suffix}-physical.toml"
+    plots.save_response(out / "response.png", _panels(design))
+    files["response_png"] = "response.png"
+    if design.optimisation is not None:
+        h = rec["history"]
+        plots.save_convergence(out / "convergence.png", h, p.space.labels,
+                               values_of=lambda U: np.concatenate(
+                                   [v for v in p.space.from_unit(U).values()], axis=1))
+        files["convergence_png"] = "convergence.png"
+    rec["files"] = {**rec.get("files", {}), **files}
+    write_json(out / "design.json", rec)
+    return rec
+
+
+def run(args) -> int:
+    t0 = time.perf_counter()
+    problem, library_path, library_sha = load_problem(args)
+    target = problem.target
+    out = Path(args.out) if args.out else Path("results") / target.name
+    out.mkdir(parents=True, exist_ok=True)
+    from design.solve import settings_for
+
+    settings = settings_for(problem, log_dir=out / "cma")
+    if target.multi:
+        return _run_multi(problem, settings, out, library_path, library_sha, args, t0)
+    from design.solve import solve
+
+    design = solve(problem, settings, progress=_progress(args.quiet))
+    rec = write_outputs(design, out, library_path, library_sha,
+                        extra={"total_wall_time_s": time.perf_counter() - t0})
+    _print_summary(rec, out)
+    return 0
+
+
+def _print_summary(rec, out):
+    o = rec.get("optimiser", {})
+    print(f"{rec['name']}: Z = {rec['Z']:.5f} after {o.get('generations')} generations "
+          f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
+    for a in rec.get("actuators", []):
+        print(f"  actuator {a['index']}: K_max = {a['K_max']:.4f} (target {a['target_K']:g}) at "
+              f"T = {a['T_at_max']:.4f} (target {a['target_T']:g}); d = {a['d']:.4f}, tau = {a['tau']:.4f}")
+    for t in rec["tubes"]:
+        print(f"  tube {t['index']} ({t['from']} -> {t['to']}): xi = {t['xi']:.4g}, "
+              f"L = {t['length_cm']:.3g} cm, R = {t['radius_mm']:.4g} mm")
+    if "p_input_kPa" in rec:
+        print(f"  input: {rec['p_input_kPa']:.4g} kPa for {rec['t_input_s']:.4g} s")
+    ph = rec.get("physical_check")
+    if ph:
+        print(f"  physical check ({ph['tube_law']}): "
+              + (f"Z = {ph['Z']:.5f}" if ph.get("possible") else ph["message"]))
+    print(f"wrote {out}/design.json")
+
+
+def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
+    from design import plots
+    from design.multi import sweep
+    from design.results_io import design_record, write_json
+
+    quiet = args.quiet
+
+    def progress(k, a, gen, best, sigma):
+        if not quiet:
+            print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
+                  file=sys.stderr, flush=True)
+
+    sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma")
+    entries = []
+    for k, d in enumerate(sw.designs):
+        r = design_record(d, library_path=library_path, library_sha256=library_sha)
+        entries.append({"alpha": float(sw.alpha[k]), "Z": r["Z"], "Z1": float(sw.Z1[k]),
+                        "Z2": float(sw.Z2[k]), "pareto": bool(sw.pareto[k]), "feasible": r["feasible"],
+                        "tubes": r["tubes"], "thickness_mm": r["thickness_mm"],
+                        "pulses": [{key: resp[key] for key in ("P_input", "T_input", "p_input_kPa", "t_input_s")}
+                                   for resp in r["responses"]],
+                        "generations": r["optimiser"]["generations"],
+                        "evaluations": r["optimiser"]["evaluations"], "seed": r["optimiser"]["seed"],
+                        "wall_time_s": r["optimiser"]["wall_time_s"]})
+    c = sw.compromise
+    plots.save_pareto(out / "pareto.png", sw.Z1, sw.Z2, sw.alpha, sw.pareto, c)
+    extra = {"multi_objective": {"alpha_sweep": entries, "compromise_index": c,
+                                 "compromise_alpha": float(sw.alpha[c]),
+                                 "compromise_rule": "smallest Z1 + Z2 among the sweep's feasible optima"},
+             "total_wall_time_s": time.perf_counter() - t0,
+             "files": {"pareto_png": "pareto.png"}}
+    rec = write_outputs(sw.designs[c], out, library_path, library_sha, extra=extra)
+    print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}")
+    for e in entries:
+        print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
+              f"{'  (pareto)' if e['pareto'] else ''}")
+    print(f"wrote {out}/design.json, {out}/pareto.png")
+    return 0

@@ -1,0 +1,74 @@
+"""`python -m design sensitivity RESULTS_DIR`: Z over input pressure and duration.
+
+Reads RESULTS_DIR/design.json, maps the design's objective over p_input in 0-320 kPa and
+t_input in 0-12.5 s (the paper's Fig. S17a) with the tubes fixed, and writes
+RESULTS_DIR/sensitivity.png and RESULTS_DIR/sensitivity.json.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from actuator_fe.cli_base import UsageError
+
+HELP = "map Z of a found design over input pressure (0-320 kPa) and duration (0-12.5 s)"
+
+
+def add_arguments(parser):
+    parser.add_argument("design", help="results folder holding design.json (e.g. results/fig5a)")
+    parser.add_argument("--library", help="actuator library .h5 (default: the one design.json names, "
+                                          "else the shipped library)")
+    parser.add_argument("--n-pressure", type=int, default=33, help="grid points in pressure (default 33)")
+    parser.add_argument("--n-duration", type=int, default=26, help="grid points in duration (default 26)")
+    parser.add_argument("--p-max-kPa", type=float, default=320.0, help="largest pressure [kPa]")
+    parser.add_argument("--t-max-s", type=float, default=12.5, help="longest pulse [s]")
+    parser.add_argument("--response", type=int, default=1, help="two-target designs: which target (1 or 2)")
+
+
+def run(args) -> int:
+    from actuator_fe.library import file_sha256, read_library
+    from design import plots
+    from design.cli_run import resolve_library
+    from design.results_io import read_design, write_json
+    from design.sensitivity import design_from_record, sensitivity_map
+
+    folder = Path(args.design)
+    rec = read_design(folder)
+    if args.n_pressure < 2 or args.n_duration < 2:
+        raise UsageError("--n-pressure and --n-duration must be >= 2")
+    if not (args.p_max_kPa > 0 and args.t_max_s > 0):
+        raise UsageError("--p-max-kPa and --t-max-s must be positive")
+    lib_arg = args.library
+    if lib_arg is None and Path(rec.get("library", {}).get("path", "")).is_file():
+        lib_arg = rec["library"]["path"]
+    lib_path = resolve_library(lib_arg)
+    sha = file_sha256(lib_path)
+    if sha != rec.get("library", {}).get("sha256"):
+        print(f"warning: library {lib_path} differs from the design's (checksum)")
+    interp = read_library(lib_path).interpolator()
+    k = args.response - 1
+    if k not in (0, 1) or (k == 1 and "responses" not in rec):
+        raise UsageError(f"--response must be 1{' or 2' if 'responses' in rec else ''}, got {args.response}")
+    problem, cand = design_from_record(rec, interp, response=k)
+    p = np.linspace(0.0, args.p_max_kPa, args.n_pressure)
+    t = np.linspace(0.0, args.t_max_s, args.n_duration)
+    t0 = time.perf_counter()
+    smap = sensitivity_map(problem, cand, p, t)
+    wall = time.perf_counter() - t0
+    pulse = rec["responses"][k] if "responses" in rec else rec
+    point = (pulse["p_input_kPa"], pulse["t_input_s"])
+    plots.save_sensitivity(folder / "sensitivity.png", p, t, smap.Z, design_point=point)
+    write_json(folder / "sensitivity.json", {
+        "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
+        "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
+        "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
+        "systems": int(p.size * t.size), "wall_time_s": wall})
+    i, j = np.unravel_index(np.nanargmin(smap.Z), smap.Z.shape)
+    print(f"{p.size * t.size} systems in {wall:.1f} s; {np.count_nonzero(~smap.ok)} left the library's range; "
+          f"smallest Z = {smap.Z[i, j]:.4f} at {p[i]:.4g} kPa, {t[j]:.4g} s (design: {point[0]:.4g} kPa, "
+          f"{point[1]:.4g} s)")
+    print(f"wrote {folder / 'sensitivity.png'}")
+    return 0

@@ -1,0 +1,83 @@
+"""Multi-objective design: one system, two target responses (Eq. 11, S62-S66).
+
+The tubes (and thicknesses) are shared; each response has its own input pulse
+(P1, T1), (P2, T2). For every alpha of the sweep, CMA-ES minimises
+Z = alpha Z1 + (1 - alpha) Z2 with both pulses simulated in the same batch. The sweep's
+optima give the Pareto front; the compromise is the alpha whose optimum has the smallest
+Z1 + Z2 (the paper's Fig. S18c criterion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from design.evaluate import Problem
+from design.optimiser import OptimiserSettings
+from design.solve import Design, solve
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sweep:
+    """Result of an alpha sweep.
+
+    Attributes
+    ----------
+    alpha : ndarray, shape (n_alpha,)
+    designs : list of Design, one per alpha
+    Z1, Z2 : ndarray, shape (n_alpha,)
+        Per-response objectives of each alpha's optimum (fine grid).
+    pareto : ndarray of bool, shape (n_alpha,)
+        Non-dominated points among the sweep's optima.
+    compromise : int
+        Index of the smallest Z1 + Z2 among the feasible optima.
+    """
+
+    alpha: np.ndarray
+    designs: list
+    Z1: np.ndarray
+    Z2: np.ndarray
+    pareto: np.ndarray
+    compromise: int
+
+
+def pareto_mask(Z1, Z2) -> np.ndarray:
+    """Non-dominated points of (Z1, Z2), both minimised; shape (n,) bool."""
+    Z1, Z2 = np.asarray(Z1, float), np.asarray(Z2, float)
+    n = Z1.size
+    keep = np.ones(n, bool)
+    for i in range(n):
+        dominated = (Z1 <= Z1[i]) & (Z2 <= Z2[i]) & ((Z1 < Z1[i]) | (Z2 < Z2[i]))
+        keep[i] = not np.any(dominated)
+    return keep
+
+
+def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=None,
+          log_dir=None) -> Sweep:
+    """Solve the weighted problem for each alpha.
+
+    Parameters
+    ----------
+    alphas : sequence of float in [0, 1]
+    progress : callable, optional
+        ``progress(k_alpha, alpha, generation, best_Z, sigma)``.
+    log_dir : Path, optional
+        pycma's files go to ``log_dir/alpha_<k>``.
+    """
+    if problem.n_resp != 2:
+        raise ValueError("a sweep needs a target with two responses")
+    designs = []
+    alphas = np.asarray(alphas, float)
+    for k, a in enumerate(alphas):
+        s = replace(settings, seed=settings.seed + k,
+                    log_dir=None if log_dir is None else log_dir / f"alpha_{k:02d}")
+        cb = None if progress is None else (lambda g, z, sg, k=k, a=a: progress(k, a, g, z, sg))
+        designs.append(solve(problem, s, weights=(a, 1.0 - a), progress=cb))
+    Z1 = np.array([d.evaluation.Z_resp[0, 0] for d in designs])
+    Z2 = np.array([d.evaluation.Z_resp[0, 1] for d in designs])
+    feasible = np.array([bool(d.evaluation.feasible[0]) for d in designs])
+    total = np.where(feasible, Z1 + Z2, np.inf)
+    return Sweep(alpha=alphas, designs=designs, Z1=Z1, Z2=Z2,
+                 pareto=pareto_mask(np.where(feasible, Z1, np.inf), np.where(feasible, Z2, np.inf)) & feasible,
+                 compromise=int(np.argmin(total)))

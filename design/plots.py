@@ -1,0 +1,189 @@
+"""Figures of the design stage (the one module of `design` that draws).
+
+Every function takes ``ax=None`` (or a figure-level path for the multi-panel ones) and
+returns the axes; ``save_*`` helpers write PNG files. matplotlib is imported lazily with
+the Agg backend when no display is set.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from network.fluid import T_MAX_S
+
+
+def _plt():
+    import os
+
+    import matplotlib
+    if "MPLBACKEND" not in os.environ:
+        matplotlib.use("Agg")  # files only; never needs a display
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
+    """K_i(T) with the target points, like the paper's Fig. 5c/g.
+
+    Parameters
+    ----------
+    T : ndarray, shape (n_T,)
+        Normalised time [1].
+    K : ndarray, shape (n_T, n_act)
+        Normalised curvature [1].
+    K_target, T_target : ndarray, shape (n_act,)
+    dashed : ndarray, shape (n_T, n_act), optional
+        A second response drawn dashed in the same colours (the physical check).
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    colors = plt.cm.viridis(np.linspace(0.0, 0.85, K.shape[1]))
+    for i in range(K.shape[1]):
+        ax.plot(T, K[:, i], color=colors[i], lw=1.8, label=f"actuator {i + 1}")
+        if dashed is not None:
+            ax.plot(T, dashed[:, i], color=colors[i], lw=1.2, ls="--")
+        ax.plot(T_target[i], K_target[i], "o", ms=8, mfc="white", mec=colors[i], mew=2)
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("T = t / t_max")
+    ax.set_ylabel("K = kappa / kappa_ref")
+    sec = ax.secondary_xaxis("top", functions=(lambda x: x * T_MAX_S, lambda x: x / T_MAX_S))
+    sec.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    if title:
+        ax.set_title(title, fontsize=10)
+    return ax
+
+
+def save_response(path, design_panels):
+    """One panel per response: list of dicts with T, K, K_target, T_target, title, dashed."""
+    plt = _plt()
+    n = len(design_panels)
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.4), squeeze=False)
+    for ax, panel in zip(axes[0], design_panels):
+        plot_response(ax=ax, **panel)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
+def save_convergence(path, history, labels, values_of=None):
+    """Best and median Z per generation, and every parameter's mean +- std (Fig. 5b, S15).
+
+    Parameters
+    ----------
+    history : dict
+        ``best_Z``, ``median_Z``, ``best_so_far`` (n_gen,), ``mean``, ``std``
+        (n_gen, n_var) in the unit cube.
+    labels : list of str, length n_var
+    values_of : callable, optional
+        Unit coordinates (n, n_var) -> physical values (n, n_var) for the axis labels'
+        companion text (the final value).
+    """
+    plt = _plt()
+    best = np.asarray(history["best_Z"], float)
+    med = np.asarray(history["median_Z"], float)
+    so_far = np.asarray(history["best_so_far"], float)
+    mean = np.asarray(history["mean"], float)
+    std = np.asarray(history["std"], float)
+    g = np.arange(1, best.size + 1)
+    n_var = mean.shape[1]
+    cols = min(4, n_var)
+    rows = 1 + int(np.ceil(n_var / cols))
+    fig = plt.figure(figsize=(3.4 * cols, 2.6 * rows))
+    ax = fig.add_subplot(rows, 1, 1)
+    ax.semilogy(g, best, ".", ms=3, color="C0", label="best of generation")
+    ax.semilogy(g, med, "-", lw=1, color="C1", label="median of generation")
+    ax.semilogy(g, so_far, "-", lw=1.5, color="k", label="best so far")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("Z")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    final = values_of(mean[-1:])[0] if values_of is not None else None
+    for j in range(n_var):
+        a = fig.add_subplot(rows, cols, cols + j + 1)
+        a.plot(g, mean[:, j], color="C2", lw=1.2)
+        a.fill_between(g, mean[:, j] - std[:, j], mean[:, j] + std[:, j], color="C2", alpha=0.25)
+        a.set_ylim(-0.05, 1.05)
+        a.set_title(labels[j] + (f" -> {final[j]:.4g}" if final is not None else ""), fontsize=9)
+        a.set_xlabel("generation", fontsize=8)
+        a.tick_params(labelsize=7)
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_pareto(Z1, Z2, alpha, pareto_mask, compromise, *, ax=None):
+    """(Z1, Z2) of each alpha's optimum, the Pareto set joined (the paper's Fig. 6c)."""
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.5))
+    Z1, Z2, alpha = (np.asarray(a, float) for a in (Z1, Z2, alpha))
+    sc = ax.scatter(Z1, Z2, c=alpha, cmap="coolwarm", s=50, edgecolor="k", zorder=3)
+    m = np.asarray(pareto_mask, bool)
+    order = np.argsort(Z1[m])
+    ax.plot(Z1[m][order], Z2[m][order], "k-", lw=1, zorder=2, label="Pareto set")
+    ax.plot(Z1[compromise], Z2[compromise], "*", ms=18, mfc="gold", mec="k", zorder=4,
+            label=f"compromise (alpha = {alpha[compromise]:g})")
+    plt.colorbar(sc, ax=ax, label="alpha")
+    ax.set_xlabel("Z1 (target 1)")
+    ax.set_ylabel("Z2 (target 2)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def save_pareto(path, *args, **kw):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.8, 4.6))
+    plot_pareto(*args, ax=ax, **kw)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None):
+    """Z over input pressure and duration (the paper's Fig. S17a).
+
+    Parameters
+    ----------
+    p_kPa : ndarray, shape (n_p,)
+    t_s : ndarray, shape (n_t,)
+    Z : ndarray, shape (n_p, n_t)
+        NaN where the simulation left the library's range (drawn hatched grey).
+    design_point : (float, float), optional
+        (p_input_kPa, t_input_s) of the design.
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.6))
+    ax.set_facecolor("0.85")
+    Zm = np.ma.masked_invalid(np.asarray(Z, float))
+    mesh = ax.pcolormesh(t_s, p_kPa, Zm, shading="nearest", cmap="viridis")
+    if np.isfinite(Zm).sum() > 4:
+        ax.contour(t_s, p_kPa, Zm, levels=10, colors="w", linewidths=0.5)
+    plt.colorbar(mesh, ax=ax, label="Z")
+    if design_point is not None:
+        ax.plot(design_point[1], design_point[0], "*", ms=16, mfc="red", mec="k", label="design")
+        ax.legend(fontsize=8, loc="upper right")
+    ax.set_xlabel("t_input [s]")
+    ax.set_ylabel("p_input [kPa]")
+    ax.set_title("grey: left the library's range", fontsize=8)
+    return ax
+
+
+def save_sensitivity(path, *args, **kw):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.2, 4.8))
+    plot_sensitivity(*args, ax=ax, **kw)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,225 @@
+"""Writing (and reading back) the design's files: design.json and system.toml.
+
+Every file is written atomically (a temporary file in the same folder, then
+``os.replace``), so an interrupted run never leaves a half-written result. The record
+uses unit-suffixed keys (``length_cm``, ``p_input_kPa``, ``t_input_s``); normalised
+quantities (K, T, xi, P, Z) carry no suffix. ``system.toml`` is in the network's system
+format (``docs/system-format.md``), so ``python -m network simulate system.toml``
+reproduces the design's response.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
+from design import lengths as _lengths
+from network.fluid import T_MAX_S
+from network.tube_laws import reynolds_number
+
+SCHEMA = "viscous-sequencing-design"
+SCHEMA_VERSION = "1.0"
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write text to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _clean(value):
+    """JSON-safe: numpy to Python, non-finite floats to None."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path, record: dict) -> Path:
+    return write_text_atomic(path, json.dumps(_clean(record), indent=2) + "\n")
+
+
+def read_design(folder) -> dict:
+    """design.json of a results folder."""
+    path = Path(folder) / "design.json"
+    if not path.is_file():
+        from design.targets import TargetError
+        raise TargetError(f"{path} does not exist (run `make design` first)")
+    return json.loads(path.read_text())
+
+
+def response_record(design, evaluation, k: int, response) -> dict:
+    """Per-actuator record of response k of an evaluated design (n = 1)."""
+    tgt = design.problem.target.responses[k]
+    terms = evaluation.terms[k]
+    acts = []
+    for i in range(tgt.n_act):
+        acts.append({
+            "index": i + 1,
+            "thickness_mm": float(design.candidate.thickness_m[0, i] * 1e3),
+            "target_K": float(tgt.K_max[i]), "target_T": float(tgt.T_max[i]),
+            "K_max": float(terms.K_max[0, i]), "T_at_max": float(terms.T_at_max[0, i]),
+            "kappa_max_per_m": float(terms.K_max[0, i] * KAPPA_REF_PER_M),
+            "t_at_max_s": float(terms.T_at_max[0, i] * T_MAX_S),
+            "d": float(terms.d[0, i]), "tau": float(terms.tau[0, i]),
+            "dK": float(terms.dK[0, i]), "dT": float(terms.dT[0, i]),
+        })
+    ok = bool(np.asarray(response.ok).reshape(-1)[k])
+    return {"label": tgt.label, "Z": float(terms.Z[0]), "simulation_ok": ok,
+            "message": str(np.asarray(response.message).reshape(-1)[k]), "actuators": acts}
+
+
+def design_record(design, *, library_path, library_sha256, target_source="") -> dict:
+    """The JSON record of a `design.solve.Design`."""
+    p = design.problem
+    tgt = p.target
+    cand = design.candidate
+    ev = design.evaluation
+    top = p.topology
+    names = ["source", *top.actuators]
+    peak = ev.peak_flow_m3_s[0]
+    radius = cand.radius_m[0]
+    L = ev.length_m[0]
+    if p.mode == "paper":
+        xi = cand.xi[0]
+    else:
+        xi = _lengths.xi_at_flow(L, radius, peak, law=tgt.tube_law)
+    tubes = []
+    for e in range(top.n_tube):
+        tubes.append({
+            "index": e + 1, "from": names[top.tube_from[e] + 1], "to": names[top.tube_to[e] + 1],
+            "xi": float(xi[e]), "length_cm": float(L[e] * 100), "radius_mm": float(radius[e] * 1e3),
+            "peak_flow_mL_s": float(peak[e] * 1e6),
+            "peak_reynolds": float(reynolds_number(peak[e], radius[e])),
+        })
+    pulses = [{"P_input": float(cand.P_input[0, k]), "T_input": float(cand.T_input[0, k]),
+               "p_input_kPa": float(cand.P_input[0, k] * G_PA / 1e3),
+               "t_input_s": float(cand.T_input[0, k] * T_MAX_S)} for k in range(p.n_resp)]
+    rec = {
+        "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
+        "name": tgt.name, "target": tgt.source or target_source, "mode": tgt.mode,
+        "xi_map": tgt.xi_map, "tube_law_optimised": "xi" if tgt.mode == "paper" else tgt.tube_law,
+        "Z": float(ev.Z[0]), "feasible": bool(ev.feasible[0]), "message": ev.messages[0],
+        "thickness_mm": (cand.thickness_m[0] * 1e3).tolist(),
+        "tubes": tubes,
+    }
+    if p.n_resp == 1:
+        rec.update(pulses[0])
+        r = response_record(design, ev, 0, design.response)
+        rec["actuators"] = r["actuators"]
+        rec["simulation_ok"] = r["simulation_ok"]
+    else:
+        rec["weights"] = design.weights.tolist()
+        rec["responses"] = []
+        for k in range(p.n_resp):
+            r = response_record(design, ev, k, design.response)
+            r.update(pulses[k])
+            rec["responses"].append(r)
+    if design.physical is not None:
+        ph = design.physical
+        rec["physical_check"] = {"tube_law": ph.tube_law, "possible": ph.possible, "message": ph.message}
+        if ph.possible:
+            rec["physical_check"]["Z"] = float(ph.evaluation.Z[0])
+            rec["physical_check"]["xi_at_peak_flow"] = _lengths.xi_at_flow(
+                L, radius, ph.evaluation.peak_flow_m3_s[0], law=ph.tube_law).tolist()
+            rs = [response_record(design, ph.evaluation, k, ph.response) for k in range(p.n_resp)]
+            if p.n_resp == 1:
+                rec["physical_check"].update({"actuators": rs[0]["actuators"],
+                                              "simulation_ok": rs[0]["simulation_ok"]})
+            else:
+                rec["physical_check"]["responses"] = rs
+    o = design.optimisation
+    if o is not None:
+        h = o.history
+        rec["optimiser"] = {
+            "method": "CMA-ES (pycma ask/tell)", "seed": o.seed, "generations": o.generations,
+            "evaluations": o.evaluations, "wall_time_s": o.wall_s,
+            "converged_generation": o.converged_generation, "converged_wall_time_s": o.converged_wall_s,
+            "stop_reason": o.stop_reason, "population": tgt.population, "sigma0": tgt.sigma0,
+            "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
+            "x_unit": design.x.tolist(), "labels": p.space.labels,
+        }
+        rec["history"] = {"best_Z": h.best_Z, "median_Z": h.median_Z, "best_so_far": h.best_so_far,
+                          "sigma": h.sigma, "mean": h.mean, "std": h.std}
+    rec["library"] = {"path": str(library_path), "sha256": library_sha256}
+    return rec
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    return json.dumps(str(v))
+
+
+def system_toml(design, *, library_path=None, physical: bool = False, k: int = 0,
+                n_out: int = 20001) -> str:
+    """The design as a network system file (its response k, i.e. its k-th pulse).
+
+    Parameters
+    ----------
+    library_path : path-like, optional
+        Written as ``library`` (absolute) unless None (then the network's default).
+    physical : bool
+        Paper mode: write the recovered lengths with the physical tube law instead of
+        the designed xi (the physical check's system).
+    n_out : int
+        Output times of the network's simulation.
+    """
+    p = design.problem
+    tgt = p.target
+    cand = design.candidate
+    top = p.topology
+    L = design.evaluation.length_m[0]
+    law = "xi" if (p.mode == "paper" and not physical) else tgt.tube_law
+    lines = [f"# Designed by `python -m design run` for target {tgt.name!r}"
+             + (f" (response {k + 1})" if p.n_resp > 1 else "") + ".",
+             f"name = {_toml_value(tgt.name if p.n_resp == 1 else f'{tgt.name}-{k + 1}')}"]
+    if library_path is not None:
+        lines.append(f"library = {_toml_value(str(Path(library_path).resolve()))}")
+    lines += ["", "[input]",
+              f"pressure_kPa = {_toml_value(cand.P_input[0, k] * G_PA / 1e3)}",
+              f"duration_s = {_toml_value(cand.T_input[0, k] * T_MAX_S)}",
+              "", "[model]", f"tube_law = {_toml_value(law)}", f"t_max_s = {_toml_value(T_MAX_S)}",
+              f"n_out = {int(n_out)}"]
+    for i, name in enumerate(top.actuators):
+        lines += ["", "[[actuator]]", f"name = {_toml_value(name)}",
+                  f"thickness_mm = {_toml_value(cand.thickness_m[0, i] * 1e3)}"]
+    names = ["source", *top.actuators]
+    for e in range(top.n_tube):
+        lines += ["", "[[tube]]", f"from = {_toml_value(names[top.tube_from[e] + 1])}",
+                  f"to = {_toml_value(names[top.tube_to[e] + 1])}"]
+        if law == "xi":
+            lines.append(f"xi = {_toml_value(cand.xi[0, e])}")
+            if L[e] > 0:
+                lines.append(f"length_cm = {_toml_value(L[e] * 100)}")
+        else:
+            lines.append(f"length_cm = {_toml_value(L[e] * 100)}")
+        lines.append(f"radius_mm = {_toml_value(cand.radius_m[0, e] * 1e3)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,120 @@
+"""One design run: CMA-ES on a `Problem`, then the found design analysed at full resolution.
+
+`solve` runs the optimiser (`design.optimiser`) on the batch objective of
+`design.evaluate`; `analyse` re-simulates the best point on a fine uniform grid, recovers
+the tube lengths (`design.lengths`) and, for a paper-mode design, re-simulates those
+lengths with the physical (minor-loss) tube law. No file I/O here (see
+`design.results_io`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from design.evaluate import REPORT_N_OUT, Candidates, Evaluation, Problem, decode, evaluate, score, simulate
+from design.optimiser import OptimisationResult, OptimiserSettings, minimise
+
+
+@dataclass(frozen=True, kw_only=True)
+class PhysicalCheck:
+    """A paper-mode design re-simulated with real tube lengths and the physical law.
+
+    Attributes
+    ----------
+    tube_law : str
+    possible : bool
+        False when a recovered length is not positive (nothing to simulate).
+    message : str
+    evaluation : Evaluation or None
+    response : BatchResponse or None
+    """
+
+    tube_law: str
+    possible: bool
+    message: str
+    evaluation: Evaluation | None = None
+    response: object = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Design:
+    """A found design, analysed.
+
+    Attributes
+    ----------
+    problem : Problem
+    x : ndarray, shape (n_var,)
+        Unit-cube point.
+    candidate : Candidates
+        Its physical variables (n = 1).
+    weights : ndarray, shape (n_resp,)
+        Scalarisation used for Z.
+    evaluation : Evaluation
+        Scores on the fine report grid (n = 1).
+    response : BatchResponse
+        The fine-grid simulation, one system per response.
+    optimisation : OptimisationResult or None
+    physical : PhysicalCheck or None
+        Paper mode only.
+    """
+
+    problem: Problem
+    x: np.ndarray
+    candidate: Candidates
+    weights: np.ndarray
+    evaluation: Evaluation
+    response: object
+    optimisation: OptimisationResult | None
+    physical: PhysicalCheck | None
+
+
+def settings_for(problem: Problem, *, log_dir=None) -> OptimiserSettings:
+    """The target's optimiser settings."""
+    t = problem.target
+    return OptimiserSettings(seed=t.seed, population=t.population, sigma0=t.sigma0,
+                             max_generations=t.max_generations, log_dir=log_dir)
+
+
+def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progress=None) -> Design:
+    """Minimise Z for the problem and analyse the best point.
+
+    Parameters
+    ----------
+    weights : sequence of float, shape (n_resp,), optional
+        Scalarisation over responses (multi-objective: (alpha, 1 - alpha)).
+    progress : callable, optional
+        ``progress(generation, best_Z, sigma)`` after each generation.
+    """
+    def fun(U):
+        return evaluate(problem, U, weights=weights).Z
+
+    result = minimise(fun, problem.space.n_var, settings, progress=progress)
+    return analyse(problem, result.x, weights=weights, optimisation=result)
+
+
+def analyse(problem: Problem, x, *, weights=None, optimisation=None) -> Design:
+    """Fine-grid scores, tube lengths and the physical check of one unit-cube point."""
+    x = np.asarray(x, float).reshape(1, -1)
+    cand = decode(problem, x)
+    response = simulate(problem, cand, n_out=REPORT_N_OUT)
+    ev = score(problem, cand, response, weights=weights)
+    w = np.full(problem.n_resp, 1.0 / problem.n_resp) if weights is None else np.asarray(weights, float)
+    physical = None
+    if problem.mode == "paper":
+        law = problem.target.tube_law
+        L = ev.length_m
+        if not np.all(L > 0):
+            i = int(np.argmin(L[0]))
+            physical = PhysicalCheck(tube_law=law, possible=False,
+                                     message=f"tube {i + 1}: recovered length {L[0, i] * 100:.3g} cm <= 0; "
+                                             "the minor losses alone exceed its resistance")
+        else:
+            r_phys = simulate(problem, cand, tube_law=law, length_m=L, n_out=REPORT_N_OUT)
+            ev_phys = score(problem, cand, r_phys, weights=weights, check_lengths=False)
+            physical = PhysicalCheck(tube_law=law, possible=True,
+                                     message="ok" if ev_phys.feasible[0] else ev_phys.messages[0],
+                                     evaluation=ev_phys, response=r_phys)
+    return Design(problem=problem, x=x[0], candidate=cand, weights=w, evaluation=ev,
+                  response=response, optimisation=optimisation, physical=physical)

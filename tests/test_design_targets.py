@@ -1,0 +1,78 @@
+"""Target files: the shipped ones load; bad ones give one line and exit status 2."""
+
+import numpy as np
+import pytest
+
+from design.__main__ import main
+from design.targets import TargetError, load_target, shipped_names
+
+
+@pytest.fixture(scope="module")
+def synthetic_library(tmp_path_factory):
+    from actuator_fe.library import write_synthetic_library
+    return write_synthetic_library(tmp_path_factory.mktemp("lib") / "synthetic.h5")
+
+
+def test_shipped_targets_load():
+    names = shipped_names()
+    assert {"fig5a", "fig5e", "s14", "s14-free", "fig6"} <= set(names)
+    t = load_target("fig5a")
+    assert t.n_act == 4 and np.allclose(t.responses[0].T_max, [0.1, 0.3, 0.5, 0.7])
+    assert load_target("s14-free").free_thickness
+    six = load_target("fig6")
+    assert six.multi and len(six.alpha) >= 11
+
+
+def test_any_number_of_actuators(tmp_path):
+    p = tmp_path / "two.toml"
+    p.write_text('name = "two"\nthickness_mm = [4.0, 2.0]\nK_max = [0.5, 0.7]\nT_max = [0.2, 0.4]\n')
+    t = load_target(str(p))
+    assert t.n_act == 2 and t.tube_radius_mm.shape == (2,)
+
+
+BAD = {
+    "lengths": 'thickness_mm = [4.0, 2.9]\nK_max = [1.0, 1.0, 1.0]\nT_max = [0.1, 0.3, 0.5]\n',
+    "K_range": 'thickness_mm = [4.0]\nK_max = [-0.5]\nT_max = [0.1]\n',
+    "T_range": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [1.5]\n',
+    "unknown_key": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\ncolour = "red"\n',
+    "thickness_design_range": 'thickness_mm = [5.0]\nK_max = [0.5]\nT_max = [0.1]\n',
+    "not_toml": 'thickness_mm = [4.0\n',
+    "bad_mode": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\nmode = "magic"\n',
+    "missing_T": 'thickness_mm = [4.0]\nK_max = [0.5]\n',
+    "bad_bounds": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\n[bounds]\nxi = [100, 10]\n',
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_target_raises(tmp_path, case):
+    p = tmp_path / f"{case}.toml"
+    p.write_text(BAD[case])
+    with pytest.raises(TargetError):
+        load_target(str(p))
+
+
+@pytest.mark.parametrize("case", ["lengths", "unknown_key", "T_range"])
+def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
+    p = tmp_path / f"{case}.toml"
+    p.write_text(BAD[case])
+    rc = main(["run", str(p), "--library", str(synthetic_library), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and "error" in err and "Traceback" not in err
+
+
+def test_thickness_outside_library_exit_2(tmp_path, capsys):
+    from actuator_fe.library import write_synthetic_library
+    lib = write_synthetic_library(tmp_path / "narrow.h5", thicknesses_m=[2.5e-3, 3.0e-3, 4.0e-3])
+    p = tmp_path / "t.toml"
+    p.write_text('thickness_mm = [4.0, 1.5]\nK_max = [0.5, 0.5]\nT_max = [0.1, 0.3]\n')
+    rc = main(["run", str(p), "--library", str(lib), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "outside the library" in err and len(err.splitlines()) == 1
+
+
+def test_unknown_name_and_missing_library_exit_2(tmp_path, capsys):
+    assert main(["run", "no-such-target", "--out", str(tmp_path)]) == 2
+    assert main(["run", "fig5a", "--library", str(tmp_path / "none.h5"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("error" in e for e in err)
