@@ -47,8 +47,8 @@ class MeshArrays:
         Group name -> indices (into ``tetrahedra``) of its tetrahedra.
     surfaces : dict[str, ndarray of int, shape (k, 3)]
         Group name -> node triples of its triangles.
-    lines : dict[str, ndarray of int]
-        Group name -> indices of the nodes on that line (any order).
+    lines : dict[str, ndarray of int, shape (k, 2)]
+        Group name -> node pairs of its line segments.
     """
 
     points: np.ndarray
@@ -136,8 +136,8 @@ def tagged_mesh_from_arrays(arrays: MeshArrays, *, symmetry: dict[str, int] | No
     boundaries = {name: facet_indices(mesh, renumber(tri, f"surface {name!r}"))
                   for name, tri in arrays.surfaces.items()}
     edges = {}
-    for name, nodes in arrays.lines.items():
-        nodes = np.unique(renumber(nodes, f"line {name!r}"))
+    for name, segments in arrays.lines.items():
+        nodes = np.unique(renumber(segments, f"line {name!r}"))
         edges[name] = nodes[np.argsort(mesh.p[edge_sort_axis, nodes], kind="stable")]
     mesh = dataclasses.replace(mesh, _boundaries=boundaries, _subdomains=subdomains)
     meta = dict(meta or {})
@@ -181,13 +181,87 @@ def read_msh_arrays(path: str | Path) -> MeshArrays:
             elif dim == 2:
                 surfaces[name] = np.concatenate([surfaces.get(name, np.zeros((0, 3), np.int64)), data[sel]])
             else:
-                lines[name] = np.union1d(lines.get(name, np.zeros(0, np.int64)), data[sel].ravel())
+                lines[name] = np.concatenate([lines.get(name, np.zeros((0, 2), np.int64)), data[sel]])
         if dim == 3:
             n_tets += len(data)
     if not tets:
         raise MeshFormatError(f"{path}: no tetrahedra")
     return MeshArrays(points=np.asarray(m.points, dtype=float), tetrahedra=np.concatenate(tets),
                       volumes=volumes, surfaces=surfaces, lines=lines)
+
+
+def mirror_arrays(arrays: MeshArrays, *, axis: int = 1, plane_surfaces: tuple[str, ...] = ("symmetry",),
+                  tol: float = 1e-12) -> MeshArrays:
+    """The mesh and its mirror image in the plane ``x[axis] = 0``, joined on the plane.
+
+    Nodes on the plane (``|x[axis]| <= tol`` [m]) are shared, so the result is conformal
+    and exactly symmetric; the surfaces named in ``plane_surfaces`` become interior and
+    are dropped; every other group is doubled (a line on the plane stays itself).
+    Mirrored tetrahedra are renumbered to keep their orientation.
+
+    Returns
+    -------
+    MeshArrays
+        Points: the original ones, then the mirror images of those off the plane.
+        Tetrahedra: the original ones, then their images (volume group indices too).
+    """
+    pts = np.asarray(arrays.points, dtype=float)
+    off = np.flatnonzero(np.abs(pts[:, axis]) > tol)
+    image = np.arange(len(pts))
+    image[off] = len(pts) + np.arange(len(off))
+    mirrored = pts[off].copy()
+    mirrored[:, axis] *= -1
+    tets = np.asarray(arrays.tetrahedra)
+    n_tets = len(tets)
+    tets_image = image[tets][:, [1, 0, 2, 3]]  # a reflection flips the orientation
+    surfaces = {name: np.concatenate([tri, image[tri][:, [1, 0, 2]]])
+                for name, tri in arrays.surfaces.items() if name not in plane_surfaces}
+    lines = {}
+    for name, seg in arrays.lines.items():
+        both = np.sort(np.concatenate([seg, image[seg]]), axis=1)
+        lines[name] = np.unique(both, axis=0)
+    return MeshArrays(points=np.vstack([pts, mirrored]), tetrahedra=np.vstack([tets, tets_image]),
+                      volumes={name: np.concatenate([idx, n_tets + np.asarray(idx)])
+                               for name, idx in arrays.volumes.items()},
+                      surfaces=surfaces, lines=lines)
+
+
+def write_msh(path: str | Path, arrays: MeshArrays, tagged: TaggedMesh | None = None) -> Path:
+    """Write named mesh arrays as a gmsh ``.msh`` (format 2.2, ASCII) via meshio.
+
+    Physical groups carry the names; tetrahedra keep their order (one block, so
+    `read_msh` gives back the same element numbering). With ``tagged``, its
+    ``symmetry`` and ``meta`` go to the JSON sidecar ``<name>.json``.
+    """
+    import meshio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    field_data, tag = {}, 0
+    n_tets = len(arrays.tetrahedra)
+    tet_tags = np.zeros(n_tets, dtype=np.int64)
+    for name, idx in arrays.volumes.items():
+        tag += 1
+        field_data[name] = np.array([tag, 3])
+        if np.any(tet_tags[idx]):
+            raise MeshFormatError(f"volume groups overlap (group {name!r})")
+        tet_tags[idx] = tag
+    if np.any(tet_tags == 0):
+        raise MeshFormatError("some tetrahedra belong to no volume group")
+    cells, tags = [("tetra", np.asarray(arrays.tetrahedra))], [tet_tags]
+    for kind, groups, dim in (("triangle", arrays.surfaces, 2), ("line", arrays.lines, 1)):
+        for name, conn in groups.items():
+            tag += 1
+            field_data[name] = np.array([tag, dim])
+            cells.append((kind, np.asarray(conn)))
+            tags.append(np.full(len(conn), tag, dtype=np.int64))
+    mesh = meshio.Mesh(np.asarray(arrays.points, dtype=float), cells,
+                       cell_data={"gmsh:physical": tags, "gmsh:geometrical": tags},
+                       field_data=field_data)
+    meshio.write(str(path), mesh, file_format="gmsh22", binary=False, float_fmt=".16g")
+    if tagged is not None:
+        write_sidecar(path, tagged)
+    return path
 
 
 def _sidecar(path: Path) -> Path:

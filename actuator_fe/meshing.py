@@ -3,10 +3,11 @@
 This is the only module that imports gmsh (lazily, inside the builders). Geometry is
 built with OpenCASCADE in millimetres (its boolean tolerances suit that scale; scaling
 the CAD model would turn its planes and spheres into B-splines), meshed in millimetres,
-the mesh nodes then scaled to metres, at at order 1 with first-order tetrahedra: the solver builds P2
+the mesh nodes then scaled to metres, at order 1 with first-order tetrahedra: the solver builds P2
 fields on them (scikit-fem loses boundary tags on second-order gmsh meshes). Every
 builder returns a `TaggedMesh` in SI units and, when given a path, writes the mesh as
-a gmsh ``.msh`` (format 4.1) with a JSON sidecar holding ``symmetry`` and ``meta``.
+a gmsh ``.msh`` (format 2.2, written by `actuator_fe.mesh_io.write_msh`) with a JSON
+sidecar holding ``symmetry`` and ``meta``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.mesh_io import MeshArrays, tagged_mesh_from_arrays, write_sidecar
+from actuator_fe.mesh_io import MeshArrays, mirror_arrays, tagged_mesh_from_arrays, write_msh
 from actuator_fe.tagged_mesh import TaggedMesh
 
 _MM = 1e-3  # metres per millimetre
@@ -118,7 +119,7 @@ def _model_arrays(gmsh) -> MeshArrays:
         elif dim == 2:
             surfaces[name] = np.concatenate([elements(2, e, _GMSH_TRIANGLE, 3) for e in entities])
         elif dim == 1:
-            lines[name] = np.unique(np.concatenate([elements(1, e, _GMSH_LINE, 2).ravel() for e in entities]))
+            lines[name] = np.concatenate([elements(1, e, _GMSH_LINE, 2) for e in entities])
     if np.any(np.concatenate(tets) < 0):
         raise MeshingError("tetrahedra reference unknown nodes")
     return MeshArrays(points=points, tetrahedra=np.concatenate(tets), volumes=volumes,
@@ -132,17 +133,6 @@ def _quality(gmsh) -> dict[str, float]:
     q = np.asarray(gmsh.model.mesh.getElementQualities(tags, "gamma"))
     return {"quality_gamma_min": float(q.min()), "quality_gamma_p01": float(np.quantile(q, 0.01)),
             "quality_gamma_mean": float(q.mean())}
-
-
-def _write(gmsh, path: str | Path, tagged: TaggedMesh) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
-    gmsh.option.setNumber("Mesh.Binary", 0)
-    gmsh.option.setNumber("Mesh.SaveAll", 0)  # only elements of physical groups
-    gmsh.write(str(path))
-    write_sidecar(path, tagged)
-    return path
 
 
 def _add_group(gmsh, dim: int, entities, name: str) -> None:
@@ -277,8 +267,8 @@ def build_shell_mesh(inner_radius_m: float, outer_radius_m: float, size_m: float
         tagged = tagged_mesh_from_arrays(arrays, symmetry=symmetry, meta=meta)
         tagged.meta["cavity_volume_mesh_m3"] = enclosed_volume(tagged, "cavity")
         tagged.meta["solid_volume_mesh_m3"] = subdomain_volume(tagged, "solid")
-        if path is not None:
-            _write(gmsh, path, tagged)
+    if path is not None:
+        write_msh(path, arrays, tagged)
     return tagged
 
 
@@ -380,7 +370,8 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         A name in `PRESETS` (``coarse``, ``library``, ``fine``, ``finer``) or sizes.
     half : bool
         True: the half model y >= 0 with the symmetry boundary ``symmetry`` (roller in
-        y). False: the full model (to test the symmetry).
+        y). False: the full model, the half mesh and its mirror image joined on y = 0
+        (exactly symmetric, so it tests the symmetry condition and nothing else).
     path : str or Path, optional
         Also write the mesh there (``.msh`` plus a ``.json`` sidecar).
     seed : int
@@ -407,23 +398,16 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
     geo = ActuatorGeometry(thickness_m=thickness_m)
     sizes = get_preset(preset)
     s = 1.0 / _MM  # metres -> mm for the CAD model
-    t_mm = geo.thickness_m * s
     L, W2, H, zb = geo.length_m * s, geo.width_m / 2 * s, geo.height_m * s, geo.bottom_thickness_m * s
     with _gmsh_session("pneunet") as gmsh:
         occ = gmsh.model.occ
-        # the half model y >= 0; the full model is it and its mirror image, fragmented,
-        # so that the line y = 0 on the bottom face is a curve of the geometry
+        # the half model y >= 0 (the full model is its mirror image, joined below)
         elite = _add_box(occ, geo.elite_box(half=True), s)
         eco = _add_box(occ, geo.ecoflex_box(half=True), s)
         cavity = [(3, _add_box(occ, b, s)) for b in geo.cavity_boxes(half=True)]
         cavity, _ = occ.fuse(cavity[:1], cavity[1:])
         eco_cut, _ = occ.cut([(3, eco)], cavity)
-        parts = [(3, elite)] + eco_cut
-        if not half:
-            mirrored = occ.copy(parts)
-            occ.mirror(mirrored, 0, 1, 0, 0)
-            parts = parts + mirrored
-        occ.fragment(parts, [])
+        occ.fragment([(3, elite)] + eco_cut, [])  # conformal Elite/Ecoflex interface
         occ.synchronize()
 
         vols = [t for _, t in gmsh.model.getEntities(3)]
@@ -440,7 +424,7 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
                 faces["clamp"].append(abs(f))
             elif at(1, 0.0):
                 faces["symmetry"].append(abs(f))
-            elif not (at(0, L) or at(1, W2) or at(1, -W2) or at(2, 0.0) or at(2, H)):
+            elif not (at(0, L) or at(1, W2) or at(2, 0.0) or at(2, H)):
                 faces["cavity"].append(abs(f))
         bottom = []
         for _, c in gmsh.model.getEntities(1):
@@ -451,22 +435,18 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         _add_group(gmsh, 3, elite_v, "elite")
         _add_group(gmsh, 2, faces["cavity"], "cavity")
         _add_group(gmsh, 2, faces["clamp"], "clamp")
-        if half:
-            _add_group(gmsh, 2, faces["symmetry"], "symmetry")
-        elif faces["symmetry"]:
-            raise MeshingError("the full model has outer faces on y = 0")
+        _add_group(gmsh, 2, faces["symmetry"], "symmetry")
         _add_group(gmsh, 1, bottom, "bottom_edge")
 
         # sizes: background, top layer, chamber region, channels (all in mm)
         h_top = min(sizes.top_layer_size_m, geo.thickness_m / sizes.top_layer_elements) * s
-        y0 = 0.0 if half else -W2
         fields = [
-            _box_field(gmsh, (0, y0, zb + geo.chamber_height_m * s), (L, W2, H), h_top, sizes.size_m * s),
-            _box_field(gmsh, (0, y0, zb), (L, W2, zb + geo.chamber_height_m * s),
+            _box_field(gmsh, (0, 0, zb + geo.chamber_height_m * s), (L, W2, H), h_top, sizes.size_m * s),
+            _box_field(gmsh, (0, 0, zb), (L, W2, zb + geo.chamber_height_m * s),
                        sizes.chamber_region_size_m * s, sizes.size_m * s),
         ]
         pad = 0.5 * geo.channel_height_m * s
-        for b in geo.channel_boxes(half=half):
+        for b in geo.channel_boxes(half=True):
             lo, hi = np.asarray(b.lo) * s - pad, np.asarray(b.hi) * s + pad
             fields.append(_box_field(gmsh, lo, hi, sizes.channel_size_m * s, sizes.size_m * s))
         fmin = gmsh.model.mesh.field.add("Min")
@@ -475,6 +455,8 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         _set_uniform_size(gmsh, sizes.size_m * s, min_factor=0.0)
         _generate(gmsh, seed=seed)
         arrays = _model_arrays(gmsh)
+        if not half:
+            arrays = mirror_arrays(arrays, axis=1, plane_surfaces=("symmetry",), tol=1e-9 * geo.width_m)
 
         meta = {"kind": "actuator", "half": bool(half), "seed": int(seed),
                 "preset": preset if isinstance(preset, str) else "custom",
@@ -492,8 +474,8 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
             if abs(meshed - exact) > VOLUME_RTOL * exact:
                 raise MeshingError(f"meshed {name} volume {meshed:.12e} m^3 differs from the exact "
                                    f"{exact:.12e} m^3 (relative {meshed / exact - 1:.2e})")
-        if path is not None:
-            _write(gmsh, path, tagged)
+    if path is not None:
+        write_msh(path, arrays, tagged)
     return tagged
 
 

@@ -223,3 +223,18 @@ def test_cli_builds_a_mesh(meshing, tmp_path):
 
     assert main(["meshes", "--out", str(tmp_path), "--thickness", "3.1"]) == 0
     check_actuator(read_msh(tmp_path / "actuator_t3.1_half_coarse.msh"), 3.1, half=True)
+
+
+def test_committed_full_model_is_the_mirror_of_the_half_model():
+    half = load_committed_mesh("actuator_t4.0_half_coarse")
+    full = load_committed_mesh("actuator_t4.0_full_coarse")
+    n = half.mesh.p.shape[1]
+    np.testing.assert_array_equal(full.mesh.p[:, :n], half.mesh.p)
+    on_plane = np.abs(half.mesh.p[1]) < 1e-15
+    assert full.mesh.p.shape[1] == 2 * n - on_plane.sum()
+    np.testing.assert_array_equal(full.mesh.p[1, n:], -half.mesh.p[1, ~on_plane])
+    np.testing.assert_array_equal(full.edge("bottom_edge"), half.edge("bottom_edge"))
+    for name in ("cavity", "clamp"):
+        assert len(full.boundary(name)) == 2 * len(half.boundary(name))
+    for name in ("ecoflex", "elite"):
+        assert len(full.subdomain(name)) == 2 * len(half.subdomain(name))
