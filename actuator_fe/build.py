@@ -55,6 +55,26 @@ def default_thicknesses(count: int = DEFAULT_COUNT) -> np.ndarray:
     return np.linspace(THICKNESS_MIN_M, THICKNESS_MAX_M, int(count))
 
 
+def refinement_order(n: int) -> list[int]:
+    """Indices 0..n-1 ordered coarse to fine: both ends, then recursively the middle of
+    every gap, widest gaps first.
+
+    Tasks are started in this order, so a build stopped early has finished an evenly
+    spread subset of the thicknesses (rerun it with that subset to get a library).
+    """
+    if n <= 0:
+        return []
+    order = [0] + ([n - 1] if n > 1 else [])
+    gaps = [(0, n - 1)] if n > 2 else []
+    while gaps:
+        gaps.sort(key=lambda g: (-(g[1] - g[0]), g[0]))
+        lo, hi = gaps.pop(0)
+        mid = (lo + hi) // 2
+        order.append(mid)
+        gaps += [g for g in ((lo, mid), (mid, hi)) if g[1] - g[0] > 1]
+    return order
+
+
 def check_thicknesses(thicknesses_m: Sequence[float]) -> tuple[float, ...]:
     """Sorted, de-duplicated thicknesses in [1.5, 4.0] mm [m].
 
@@ -171,8 +191,10 @@ class BuildPlan:
         return fingerprint(self.config)
 
     def tasks(self, threads: int = 0) -> list[ThicknessTask]:
-        return [ThicknessTask(thickness_m=t, key=self.key, config=self.config, threads=threads,
-                              options=dict(self.options)) for t in self.thicknesses_m]
+        """The tasks, in `refinement_order` (coarse to fine in thickness)."""
+        t = self.thicknesses_m
+        return [ThicknessTask(thickness_m=t[i], key=self.key, config=self.config, threads=threads,
+                              options=dict(self.options)) for i in refinement_order(len(t))]
 
 
 def default_parts_dir(out) -> Path:
@@ -241,7 +263,8 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     if preset not in presets:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
     settings = InflationSettings() if settings is None else settings
-    return {"kind": "fe", "preset": preset, "mesh": _jsonable(presets[preset]),
+    mesh = {k: v for k, v in _jsonable(presets[preset]).items() if k != "description"}
+    return {"kind": "fe", "preset": preset, "mesh": mesh,
             "solver": _jsonable(settings),
             "materials": {"ecoflex": _material_config(materials.ecoflex()),
                           "elite": _material_config(materials.elite_double())},
@@ -566,7 +589,7 @@ def run_build(plan: BuildPlan, *, workers: int = 2, threads: int | None = None, 
                 bar.step()
     finally:
         bar.close()
-    ordered = tuple(outcomes[t] for t in plan.thicknesses_m)
+    ordered = tuple(outcomes[t] for t in plan.thicknesses_m)  # by thickness
     usable = [o.curve for o in ordered if o.ok]
     path = None
     if usable:

@@ -381,3 +381,12 @@ def test_coarse_fe_library_trends(coarse_build):
         s_plateau = np.interp(lib.thickness_m, shipped.thickness_m, _plateaus(shipped))
         np.testing.assert_allclose(plateau, s_plateau, rtol=0.25)
         assert np.all(np.diff(_K_at(shipped, dV)) < 0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 8, 22])
+def test_tasks_start_in_refinement_order(n):
+    order = B.refinement_order(n)
+    assert sorted(order) == list(range(n)) and order[: min(n, 2)] == [0, n - 1][: min(n, 2)]
+    if n == 22:  # after 5 tasks the largest gap is at most a quarter of the range (+1)
+        first = sorted(order[:5])
+        assert max(np.diff(first)) <= 6
