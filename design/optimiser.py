@@ -18,7 +18,9 @@ resampling. Where the paper is silent or unusable:
   ``cma_signals.in`` lookup in the working directory is switched off.
 
 Stopping: ``max_generations``, or no improvement of the best Z by more than ``tol_Z``
-within ``patience`` generations, or pycma's own criteria (tolx, ...).
+within ``patience`` generations, or every coordinate's standard deviation below ``tol_x``
+(pycma's sigma alone can stay large while the covariance collapses), or pycma's own
+criteria.
 """
 
 from __future__ import annotations
@@ -50,6 +52,9 @@ class OptimiserSettings:
         An improvement of the best Z smaller than this does not count [1].
     patience : int
         Stop after this many generations without an improvement of more than ``tol_Z``.
+    tol_x : float
+        Stop when every coordinate's standard deviation (sigma sqrt(diag C), unit cube)
+        is below this: the distribution has collapsed onto a point.
     converged_tol : float
         A run counts as converged at the first generation whose best-so-far Z is within
         ``max(converged_tol, converged_tol * Z_final)`` of the final best.
@@ -63,7 +68,8 @@ class OptimiserSettings:
     max_generations: int = 200
     max_resamples: int = 100
     tol_Z: float = 1e-4
-    patience: int = 30
+    patience: int = 25
+    tol_x: float = 1e-3
     converged_tol: float = 1e-2
     log_dir: Path | None = None
 
@@ -76,8 +82,8 @@ class OptimiserSettings:
             raise ValueError(f"OptimiserSettings `seed` must be an integer >= 0, got {self.seed!r}")
         if not (0 < self.sigma0 <= 1):
             raise ValueError(f"OptimiserSettings `sigma0` must lie in (0, 1], got {self.sigma0!r}")
-        if not (self.tol_Z >= 0 and self.converged_tol >= 0):
-            raise ValueError("OptimiserSettings `tol_Z` and `converged_tol` must be >= 0")
+        if not (self.tol_Z >= 0 and self.converged_tol >= 0 and self.tol_x >= 0):
+            raise ValueError("OptimiserSettings `tol_Z`, `tol_x` and `converged_tol` must be >= 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -263,6 +269,9 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
             progress(gen, best_Z, float(es.sigma))
         if gen >= settings.max_generations:
             stop_reason = "max_generations"
+            break
+        if np.all(rec["std"][-1] < settings.tol_x):
+            stop_reason = f"all standard deviations < {settings.tol_x:g}"
             break
         if gen - last_improvement_gen >= settings.patience:
             stop_reason = f"no improvement > {settings.tol_Z:g} in {settings.patience} generations"

@@ -162,6 +162,8 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
             "x_unit": design.x.tolist(), "labels": p.space.labels,
         }
+        rec.update({"generations": o.generations, "evaluations": o.evaluations, "seed": o.seed,
+                    "wall_time_s": o.wall_s})
         rec["history"] = {"best_Z": h.best_Z, "median_Z": h.median_Z, "best_so_far": h.best_so_far,
                           "sigma": h.sigma, "mean": h.mean, "std": h.std}
     rec["library"] = {"path": str(library_path), "sha256": library_sha256}

@@ -76,3 +76,13 @@ def test_unknown_name_and_missing_library_exit_2(tmp_path, capsys):
     assert main(["run", "fig5a", "--library", str(tmp_path / "none.h5"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all("error" in e for e in err)
+
+
+def test_design_never_imports_the_fe_stack():
+    import subprocess
+    import sys
+    code = ("import sys, design.cli_run, design.cli_sensitivity, design.evaluate, design.multi, "
+            "design.plots, design.sensitivity, design.solve, design.results_io; "
+            "print(any(m.split('.')[0] in ('gmsh', 'skfem') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -1,0 +1,149 @@
+"""End-to-end design runs on a synthetic library: reproducibility, recovery, round trip."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("network.batch")
+
+from actuator_fe.library import read_library, write_synthetic_library  # noqa: E402
+from design.evaluate import build_problem, evaluate  # noqa: E402
+from design.optimiser import OptimiserSettings  # noqa: E402
+from design.solve import analyse, solve  # noqa: E402
+from design.targets import ResponseTarget, Target, load_target  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    return write_synthetic_library(tmp_path_factory.mktemp("lib") / "synthetic.h5")
+
+
+@pytest.fixture(scope="module")
+def interp(library):
+    return read_library(library).interpolator()
+
+
+def _two_actuators(**kw):
+    return Target(name="pair", responses=(ResponseTarget(K_max=np.array([1.0, 1.0]),
+                                                         T_max=np.array([0.2, 0.4])),),
+                  thickness_mm=np.array([4.0, 3.0]),
+                  bounds={"xi": (20.0, 1000.0), "P_input": (0.0, 4.0)}, **kw)
+
+
+@pytest.fixture(scope="module")
+def recovery(interp):
+    """A design drawn at random (then fixed) and the target made of its simulated peaks."""
+    base = _two_actuators()
+    problem = build_problem(base, interp)
+    x_true = problem.space.to_unit({"xi": [[50.0, 33.0]], "P_input": [[2.2]], "T_input": [[0.12]]})[0]
+    truth = analyse(problem, x_true)
+    assert truth.evaluation.feasible[0]
+    t = truth.evaluation.terms[0]
+    target = base.replace(responses=(ResponseTarget(K_max=t.K_max[0], T_max=t.T_at_max[0]),))
+    problem2 = build_problem(target, interp)
+    return problem2, x_true, analyse(problem2, x_true).evaluation.Z[0]
+
+
+def test_same_seed_same_design_different_seed_converges(recovery):
+    problem, _, Z_true = recovery
+    s = OptimiserSettings(seed=11, population=12, max_generations=50)
+    a = solve(problem, s)
+    b = solve(problem, s)
+    assert np.array_equal(a.x, b.x) and a.optimisation.Z == b.optimisation.Z
+    assert np.array_equal(a.optimisation.history.best_Z, b.optimisation.history.best_Z)
+    c = solve(problem, OptimiserSettings(seed=12, population=12, max_generations=50))
+    assert not np.array_equal(a.x, c.x)
+    for d in (a, c):  # both seeds approach the known optimum
+        assert d.evaluation.feasible[0]
+        assert d.evaluation.Z[0] <= Z_true + 0.03
+
+
+def test_infeasible_candidates_get_ordered_finite_penalties(interp):
+    problem = build_problem(load_target("fig5a"), interp)
+    U = np.random.default_rng(0).uniform(size=(40, problem.space.n_var))
+    U[:, -2] = np.linspace(0.3, 1.0, 40)          # strong pulses leave the library's range
+    ev = evaluate(problem, U)
+    assert np.all(np.isfinite(ev.Z))
+    bad = ~ev.feasible
+    assert bad.any()
+    assert ev.Z[bad].min() > problem.Z_bound          # every infeasible ranks below feasible
+    assert all(m for m, f in zip(ev.messages, ev.feasible) if not f)
+
+
+def test_recovery_of_a_random_design(recovery):
+    # The designer must find a design at least as good as the one that made the target
+    # (within the objective's grid accuracy, 1e-3).
+    problem, x_true, Z_true = recovery
+    found = solve(problem, OptimiserSettings(seed=1, population=16, max_generations=120))
+    assert found.evaluation.Z[0] <= Z_true + 1e-3
+
+
+def test_design_json_system_toml_simulate_round_trip(tmp_path, library, interp):
+    from design.cli_run import write_outputs
+    from network.__main__ import main as network_main
+
+    problem = build_problem(_two_actuators(), interp)
+    x = problem.space.to_unit({"xi": [[50.0, 33.0]], "P_input": [[2.2]], "T_input": [[0.12]]})[0]
+    design = analyse(problem, x)
+    rec = write_outputs(design, tmp_path, library, "sha")
+    for name in ("design.json", "system.toml", "response.png"):
+        assert (tmp_path / name).is_file()
+    on_disk = json.loads((tmp_path / "design.json").read_text())
+    assert on_disk["Z"] == pytest.approx(rec["Z"])
+    assert network_main(["simulate", str(tmp_path / "system.toml"), "--out", str(tmp_path / "net")]) == 0
+    net = json.loads((tmp_path / "net" / "response.json").read_text())
+    for a, b in zip(on_disk["actuators"], net["actuators"]):
+        assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
+        assert b["T_at_max"] == pytest.approx(a["T_at_max"], abs=1e-3)
+    # The paper-mode design re-simulated with the recovered lengths (minor-loss law).
+    assert on_disk["physical_check"]["possible"]
+    phys = tmp_path / "system-physical.toml"
+    assert network_main(["simulate", str(phys), "--out", str(tmp_path / "net2")]) == 0
+    net2 = json.loads((tmp_path / "net2" / "response.json").read_text())
+    for a, b in zip(on_disk["physical_check"]["actuators"], net2["actuators"]):
+        assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
+
+
+def test_cli_run_writes_everything(tmp_path, library, capsys):
+    from design.__main__ import main
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\n'
+                      'T_max = [0.12, 0.14]\npopulation = 8\nmax_generations = 4\nseed = 3\n')
+    out = tmp_path / "res"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("generation") == 4 and "best Z" in err and "sigma" in err
+    rec = json.loads((out / "design.json").read_text())
+    for key in ("name", "Z", "actuators", "tubes", "thickness_mm", "p_input_kPa", "t_input_s",
+                "optimiser", "library"):
+        assert key in rec
+    assert rec["optimiser"]["generations"] == 4 and rec["optimiser"]["evaluations"] == 32
+    assert {"d", "tau", "K_max", "T_at_max", "target_K", "target_T"} <= set(rec["actuators"][0])
+    assert {"xi", "length_cm", "radius_mm"} <= set(rec["tubes"][0])
+    assert len(rec["library"]["sha256"]) == 64
+    for name in ("system.toml", "response.png", "convergence.png"):
+        assert (out / name).is_file()
+    assert any((out / "cma").iterdir())          # pycma's files in the run folder
+    assert main(["sensitivity", str(out), "--n-pressure", "4", "--n-duration", "3"]) == 0
+    assert (out / "sensitivity.png").is_file()
+
+
+def test_multi_objective_sweep_small(tmp_path, library):
+    from design.__main__ import main
+
+    target = tmp_path / "two.toml"
+    target.write_text('name = "two"\nthickness_mm = [4.0, 3.0]\nalpha = [0.0, 0.5, 1.0]\n'
+                      'population = 8\nmax_generations = 4\n'
+                      '[bounds]\nxi = [20.0, 500.0]\nP_input = [0.0, 3.0]\n'
+                      '[[responses]]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
+                      '[[responses]]\nK_max = [0.3, 0.5]\nT_max = [0.1, 0.2]\n')
+    out = tmp_path / "m"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"]) == 0
+    rec = json.loads((out / "design.json").read_text())
+    sweep = rec["multi_objective"]["alpha_sweep"]
+    assert [e["alpha"] for e in sweep] == [0.0, 0.5, 1.0]
+    assert any(e["pareto"] for e in sweep)
+    assert len(rec["responses"]) == 2 and len(rec["responses"][0]["actuators"]) == 2
+    assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
