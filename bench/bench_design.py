@@ -53,8 +53,14 @@ def main(argv=None) -> int:
     lib = read_library(path)
     interp = lib.interpolator()
     print(f"library: {path} [{kind}] sha256 {file_sha256(path)[:12]}")
-    print(f"{'target':7s} {'map':6s} {'seed':>4s} {'wall_s':>7s} {'conv_s':>7s} {'gens':>5s} "
-          f"{'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s}  d_i")
+    try:
+        print(f"load average at start: {' '.join(f'{v:.2f}' for v in __import__('os').getloadavg())} "
+              f"on {__import__('os').cpu_count()} cores")
+    except OSError:
+        pass
+    print("wall_s/cpu_s: whole run; conv_*: up to the first generation within 1 % of the final Z")
+    print(f"{'target':7s} {'map':6s} {'seed':>4s} {'wall_s':>7s} {'cpu_s':>6s} {'conv_wall':>9s} "
+          f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s}  d_i")
     rows = []
     for name in args.targets:
         base = load_target(name)
@@ -72,8 +78,8 @@ def main(argv=None) -> int:
                 o = d.optimisation
                 di = d.evaluation.terms[0].d[0]
                 rows.append((name, xi_map, seed, wall, o, d.evaluation.Z[0], di))
-                print(f"{name:7s} {xi_map:6s} {seed:4d} {wall:7.1f} {o.converged_wall_s:7.1f} "
-                      f"{o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
+                print(f"{name:7s} {xi_map:6s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
+                      f"{o.converged_cpu_s:8.1f} {o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
                       f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f}  "
                       + " ".join(f"{v:.3f}" for v in di), flush=True)
     if len(rows) > 1:
@@ -84,7 +90,8 @@ def main(argv=None) -> int:
             print(f"  {name:7s} {xi_map:6s}: Z = {np.mean([r[5] for r in sel]):.4f} "
                   f"(min {np.min([r[5] for r in sel]):.4f}, max {np.max([r[5] for r in sel]):.4f}), "
                   f"generations to converge {np.mean([r[4].converged_generation for r in sel]):.0f}, "
-                  f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s, "
+                  f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
+                  f"(CPU {np.mean([r[4].converged_cpu_s for r in sel]):.1f} s), "
                   f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
     if tmp is not None:
         tmp.cleanup()

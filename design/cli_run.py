@@ -195,9 +195,13 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
              "total_wall_time_s": time.perf_counter() - t0,
              "files": {"pareto_png": "pareto.png"}}
     rec = write_outputs(sw.designs[c], out, library_path, library_sha, extra=extra)
-    print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}")
+    if any(e["feasible"] for e in entries):
+        print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}")
+    else:
+        print(f"{rec['name']}: no alpha found a feasible design (all penalised); "
+              "raise population or max_generations")
     for e in entries:
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
-              f"{'  (pareto)' if e['pareto'] else ''}")
+              f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}")
     print(f"wrote {out}/design.json, {out}/pareto.png")
     return 0

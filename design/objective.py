@@ -14,8 +14,8 @@ The maximum and its time are refined below the grid spacing:
   it peaks with a corner at T = T_input, which a parabola rounds off (an O(h |dK/dT|)
   error). When a known kink time (``kinks``, the pulse's end) lies within the grid
   maximum's bracket, the peak of such an actuator (``kink_mask``) is taken at the kink,
-  with the value extrapolated quadratically from each side and averaged, whenever that
-  exceeds the grid maximum. Actuators further down have a continuous inflow there.
+  with the value extrapolated quadratically from the side that bends less (three grid
+  points), whenever that exceeds the grid maximum. Actuators further down have a continuous inflow there.
 
 What no refinement can recover is a feature narrower than the grid: after the pulse, an
 actuator behind a fast tube (large xi) turns round on a time scale of about 1/xi.
@@ -142,7 +142,11 @@ def _refine_peaks(T, K, kinks, kink_mask):
         (c0, e0), (c1, e1), (c2, e2) = at(j + 1), at(j + 2), at(j + 3)
         left = _lagrange(a0, a1, a2, b0, b1, b2, tk)
         right = _lagrange(c0, c1, c2, e0, e1, e2, tk)
-        k_kink = 0.5 * (left + right)
+        # Trust the side that bends less (after the pulse the decay behind a fast tube
+        # is sharp, and extrapolating it back overshoots).
+        bend_left = np.abs(b0 - 2 * b1 + b2)
+        bend_right = np.abs(e0 - 2 * e1 + e2)
+        k_kink = np.where(bend_left <= bend_right, left, right)
         take = ok & np.isfinite(k_kink) & (k_kink > k_grid)
         k_best = np.where(take, k_kink, k_best)
         t_best = np.where(take, tk, t_best)

@@ -106,6 +106,9 @@ class History:
         Points redrawn for leaving the cube, and points finally clipped.
     wall_s : ndarray, shape (n_gen,)
         Elapsed wall time at the end of each generation [s].
+    cpu_s : ndarray, shape (n_gen,)
+        Elapsed CPU time of this process at the end of each generation [s] (on a shared
+        machine the honest measure of the work done).
     """
 
     best_Z: np.ndarray
@@ -118,6 +121,7 @@ class History:
     resampled: np.ndarray
     clipped: np.ndarray
     wall_s: np.ndarray
+    cpu_s: np.ndarray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -133,10 +137,10 @@ class OptimisationResult:
     generations, evaluations : int
     converged_generation : int
         First generation (1-based) within the convergence tolerance of the final Z.
-    converged_wall_s : float
-        Wall time at that generation [s].
+    converged_wall_s, converged_cpu_s : float
+        Wall and CPU time at that generation [s].
     stop_reason : str
-    wall_s : float
+    wall_s, cpu_s : float
     seed : int
     history : History
     """
@@ -147,8 +151,10 @@ class OptimisationResult:
     evaluations: int
     converged_generation: int
     converged_wall_s: float
+    converged_cpu_s: float
     stop_reason: str
     wall_s: float
+    cpu_s: float
     seed: int
     history: History
 
@@ -233,11 +239,11 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
     np.random.set_state(state)
 
     rec = {k: [] for k in ("best_Z", "median_Z", "best_so_far", "sigma", "mean", "std",
-                           "best_x", "resampled", "clipped", "wall_s")}
+                           "best_x", "resampled", "clipped", "wall_s", "cpu_s")}
     best_x, best_Z = x0.copy(), np.inf
     last_improvement_gen, ref_Z = 0, np.inf
     evaluations, stop_reason = 0, "max_generations"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     gen = 0
     while True:
         gen += 1
@@ -265,6 +271,7 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
         rec["resampled"].append(n_res)
         rec["clipped"].append(n_clip)
         rec["wall_s"].append(time.perf_counter() - t0)
+        rec["cpu_s"].append(time.process_time() - c0)
         if progress is not None:
             progress(gen, best_Z, float(es.sigma))
         if gen >= settings.max_generations:
@@ -280,10 +287,11 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
         if stop:
             stop_reason = ", ".join(f"{k}={v}" for k, v in stop.items())
             break
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     hist = History(**{k: np.asarray(v) for k, v in rec.items()})
     tol = max(settings.converged_tol, settings.converged_tol * best_Z)
     conv = int(np.argmax(hist.best_so_far <= best_Z + tol))
     return OptimisationResult(x=best_x, Z=best_Z, generations=gen, evaluations=evaluations,
                               converged_generation=conv + 1, converged_wall_s=float(hist.wall_s[conv]),
-                              stop_reason=stop_reason, wall_s=wall, seed=settings.seed, history=hist)
+                              converged_cpu_s=float(hist.cpu_s[conv]), stop_reason=stop_reason,
+                              wall_s=wall, cpu_s=cpu, seed=settings.seed, history=hist)

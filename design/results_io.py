@@ -156,8 +156,9 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         h = o.history
         rec["optimiser"] = {
             "method": "CMA-ES (pycma ask/tell)", "seed": o.seed, "generations": o.generations,
-            "evaluations": o.evaluations, "wall_time_s": o.wall_s,
+            "evaluations": o.evaluations, "wall_time_s": o.wall_s, "cpu_time_s": o.cpu_s,
             "converged_generation": o.converged_generation, "converged_wall_time_s": o.converged_wall_s,
+            "converged_cpu_time_s": o.converged_cpu_s,
             "stop_reason": o.stop_reason, "population": tgt.population, "sigma0": tgt.sigma0,
             "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
             "x_unit": design.x.tolist(), "labels": p.space.labels,

@@ -147,3 +147,21 @@ def test_multi_objective_sweep_small(tmp_path, library):
     assert any(e["pareto"] for e in sweep)
     assert len(rec["responses"]) == 2 and len(rec["responses"][0]["actuators"]) == 2
     assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
+
+
+def test_design_grid_resolves_peaks_to_1e3(recovery):
+    # Candidates around a design: the loop's grid (with the peak refinement) against a
+    # uniform 40001-point reference of the same integration.
+    from design.evaluate import decode, score, simulate
+
+    problem, x_true, _ = recovery
+    rng = np.random.default_rng(3)
+    U = np.clip(x_true + 0.03 * rng.standard_normal((24, x_true.size)), 0, 1)
+    cand = decode(problem, U)
+    loop = score(problem, cand, simulate(problem, cand))
+    ref = score(problem, cand, simulate(problem, cand, n_out=40001))
+    ok = loop.feasible & ref.feasible
+    assert ok.sum() >= 12
+    a, b = loop.terms[0], ref.terms[0]
+    assert np.max(np.abs(a.K_max - b.K_max)[ok]) < 1e-3
+    assert np.max(np.abs(a.T_at_max - b.T_at_max)[ok]) < 1e-3
