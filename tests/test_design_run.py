@@ -165,3 +165,25 @@ def test_design_grid_resolves_peaks_to_1e3(recovery):
     a, b = loop.terms[0], ref.terms[0]
     assert np.max(np.abs(a.K_max - b.K_max)[ok]) < 1e-3
     assert np.max(np.abs(a.T_at_max - b.T_at_max)[ok]) < 1e-3
+
+
+@pytest.mark.parametrize("extra, toml", [
+    (["--mode", "physical"], 'thickness_mm = [4.0, 3.0]\n'),
+    ([], 'thickness = "free"\n'),
+])
+def test_physical_mode_and_free_thickness_run(tmp_path, library, extra, toml):
+    from design.__main__ import main
+
+    target = tmp_path / "t.toml"
+    target.write_text('name = "t"\n' + toml + 'K_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
+                      'population = 8\nmax_generations = 3\n[bounds]\nP_input = [0.0, 3.0]\n')
+    out = tmp_path / "o"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet", *extra]) == 0
+    rec = json.loads((out / "design.json").read_text())
+    if extra:
+        assert rec["mode"] == "physical" and rec["tube_law_optimised"] == "minor-loss"
+        assert "physical_check" not in rec
+        assert all(0.1 <= t["length_cm"] <= 200.0 for t in rec["tubes"])
+    else:
+        assert all(1.5 <= t <= 4.0 for t in rec["thickness_mm"])
+        assert rec["optimiser"]["labels"][2:4] == ["thickness_mm_1", "thickness_mm_2"]
