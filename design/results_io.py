@@ -6,6 +6,26 @@ uses unit-suffixed keys (``length_cm``, ``p_input_kPa``, ``t_input_s``); normali
 quantities (K, T, xi, P, Z) carry no suffix. ``system.toml`` is in the network's system
 format (``docs/system-format.md``), so ``python -m network simulate system.toml``
 reproduces the design's response.
+
+design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
+
+- ``name``, ``target`` (``shipped:<name>`` or a path), ``mode`` ('paper' | 'physical'),
+  ``xi_map``, ``tube_law_optimised``, ``Z``, ``feasible``, ``message``;
+- ``thickness_mm`` (n_act), ``p_input_kPa``, ``t_input_s``, ``P_input`` (p/G),
+  ``T_input`` (t/t_max) - for two targets these sit in ``responses[k]`` instead;
+- ``actuators``: per actuator ``target_K``, ``target_T``, ``K_max``, ``T_at_max``,
+  ``kappa_max_per_m``, ``t_at_max_s``, ``d``, ``tau``, ``dK``, ``dT``;
+- ``tubes``: ``from``, ``to``, ``xi`` (designed; physical mode: at peak flow),
+  ``length_cm`` (paper mode: recovered at the peak flow), ``radius_mm``,
+  ``peak_flow_mL_s``, ``peak_reynolds``;
+- ``physical_check`` (paper mode): the recovered lengths re-simulated with the minor-loss
+  law: ``Z``, ``actuators``, ``xi_at_peak_flow``, or ``possible = false`` and why;
+- ``generations``, ``evaluations``, ``seed``, ``wall_time_s`` and ``optimiser`` (stop
+  reason, convergence generation, CPU time, resampled/clipped counts, unit-cube optimum);
+  ``history`` (per generation best/median Z, sigma, mean and std in the unit cube);
+- ``library``: ``path`` and ``sha256``; ``files``: the other outputs;
+- two targets: ``multi_objective.alpha_sweep`` (per alpha Z, Z1, Z2, pareto, tubes,
+  pulses) and the compromise's ``responses``.
 """
 
 from __future__ import annotations
