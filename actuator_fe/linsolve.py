@@ -1,0 +1,146 @@
+"""Sparse direct solution of the symmetric indefinite bordered system.
+
+MKL PARDISO (through pypardiso's ctypes binding) in real symmetric indefinite mode
+(``mtype = -2``) on the upper triangle, with every diagonal entry stored (explicit
+zeros included; `SparsityPattern` guarantees it), Bunch-Kaufman pivoting with pivot
+perturbation, scaling and weighted matching (recommended by Intel for saddle-point
+systems), and iterative refinement. The symbolic analysis is done once per pattern
+when ``reuse_analysis`` is on; each Newton iteration then pays only the numerical
+factorisation, and extra solves with the same factors are cheap.
+
+Without pypardiso (no MKL), scipy's SuperLU on the full matrix is the fallback:
+correct, but 40-100x slower at 50k unknowns (FE-NOTES.md).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["SymmetricSolver", "pardiso_available"]
+
+
+def pardiso_available() -> bool:
+    """Whether pypardiso and its MKL runtime can be loaded."""
+    try:
+        import pypardiso  # noqa: F401
+        from pypardiso.pardiso_wrapper import PyPardisoSolver
+        PyPardisoSolver()
+    except Exception:  # ImportError, or MKL's runtime missing
+        return False
+    return True
+
+
+class SymmetricSolver:
+    """Factor-and-solve for a symmetric matrix given by its upper triangle (CSR).
+
+    Parameters
+    ----------
+    backend : {'auto', 'pardiso', 'superlu'}
+        'auto' takes PARDISO when available.
+    reuse_analysis : bool
+        Keep PARDISO's symbolic analysis (ordering) across factorisations of matrices
+        with the same pattern.
+
+    Attributes
+    ----------
+    backend : str
+        The backend in use.
+    factor_time_s, solve_time_s : float
+        Accumulated wall time of factorisations and solves [s].
+    n_factor, n_solve : int
+        Number of factorisations and solves.
+    """
+
+    def __init__(self, backend: str = "auto", reuse_analysis: bool = True):
+        if backend not in ("auto", "pardiso", "superlu"):
+            raise ValueError(f"SymmetricSolver: `backend` must be 'auto', 'pardiso' or 'superlu', got {backend!r}")
+        if backend == "auto":
+            backend = "pardiso" if pardiso_available() else "superlu"
+        elif backend == "pardiso" and not pardiso_available():
+            raise ImportError("SymmetricSolver: the 'pardiso' backend needs pypardiso with MKL "
+                              "(pip install pypardiso)")
+        self.backend = backend
+        self.reuse_analysis = reuse_analysis
+        self.factor_time_s = 0.0
+        self.solve_time_s = 0.0
+        self.n_factor = 0
+        self.n_solve = 0
+        self._pardiso = None
+        self._analysed_pattern = None
+        self._matrix = None
+        self._lu = None
+
+    # ---------------------------------------------------------------- PARDISO
+    def _new_pardiso(self):
+        from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+        ps = PyPardisoSolver(mtype=-2)
+        ps.iparm[:] = 0
+        ps.set_iparm(1, 1)  # do not use defaults for everything
+        ps.set_iparm(2, 2)  # nested dissection (METIS) ordering
+        ps.set_iparm(8, 0)  # iterative refinement only after perturbed pivots (MKL default)
+        ps.set_iparm(10, 8)  # pivot perturbation 1e-8
+        ps.set_iparm(11, 1)  # symmetric scaling
+        ps.set_iparm(13, 1)  # weighted matching
+        return ps
+
+    def _pardiso_call(self, phase: int, A, b):
+        self._pardiso.set_phase(phase)
+        return self._pardiso._call_pardiso(A, b)
+
+    def factor(self, upper: sp.csr_matrix) -> None:
+        """Factor the symmetric matrix whose upper triangle (with full diagonal) is ``upper``."""
+        t0 = time.perf_counter()
+        if self.backend == "pardiso":
+            A = upper if upper.has_sorted_indices else upper.sorted_indices()
+            self._matrix = A
+            key = (A.shape[0], A.nnz)
+            if self._pardiso is None:
+                self._pardiso = self._new_pardiso()
+            b = np.zeros((A.shape[0], 1))
+            if self.reuse_analysis and self._analysed_pattern == key:
+                self._pardiso_call(22, A, b)
+            else:
+                self._pardiso_call(12, A, b)
+                self._analysed_pattern = key
+        else:
+            from scipy.sparse.linalg import splu
+
+            full = (upper + sp.triu(upper, k=1).T).tocsc()
+            self._lu = splu(full)
+        self.factor_time_s += time.perf_counter() - t0
+        self.n_factor += 1
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve with the current factors; ``rhs`` shape (n,) or (n, k)."""
+        t0 = time.perf_counter()
+        if self.backend == "pardiso":
+            b = np.asfortranarray(rhs.reshape(rhs.shape[0], -1), dtype=float)
+            x = self._pardiso_call(33, self._matrix, b).reshape(rhs.shape)
+        else:
+            x = self._lu.solve(rhs)
+        self.solve_time_s += time.perf_counter() - t0
+        self.n_solve += 1
+        return x
+
+    def inertia(self):
+        """(positive, negative) eigenvalue counts of the last PARDISO factorisation, or None."""
+        if self.backend != "pardiso" or self._pardiso is None:
+            return None
+        return int(self._pardiso.iparm[21]), int(self._pardiso.iparm[22])
+
+    def release(self) -> None:
+        """Free PARDISO's internal memory."""
+        if self._pardiso is not None:
+            try:
+                self._pardiso.free_memory(everything=True)
+            except Exception:
+                pass
+            self._pardiso = None
+            self._analysed_pattern = None
+
+    def __del__(self):
+        self.release()

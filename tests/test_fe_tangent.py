@@ -1,0 +1,67 @@
+"""The bordered tangent (material, coupling, load stiffness H and volume gradient g)
+against central finite differences of the residual; the cavity volume against
+finite differences too."""
+
+import numpy as np
+
+from actuator_fe.assembly import MixedProblem
+from actuator_fe.materials import Gent, NeoHookean
+from fe_helpers import cube_patch
+
+
+def _problem():
+    tm = cube_patch(n=1, distort=0.0)
+    mats = {"ecoflex": Gent(shear_modulus_Pa=1.0, locking_parameter=5.0),
+            "elite": NeoHookean(shear_modulus_Pa=3.0, bulk_modulus_Pa=50.0)}
+    return MixedProblem(tm, mats)
+
+
+def _random_state(pb, seed=1):
+    rng = np.random.default_rng(seed)
+    z = pb.zero_state()
+    z[pb.free] = 0.03 * rng.standard_normal(pb.n_free)
+    z[pb.n_u:] = rng.standard_normal(pb.n_p + 1)
+    return z
+
+
+def test_tangent_matches_finite_differences():
+    pb = _problem()
+    z = _random_state(pb)
+    ev = pb.evaluate(z, 0.5)
+    assert ev.admissible
+    upper = ev.matrix.toarray()
+    A = upper + upper.T - np.diag(np.diag(upper))
+    h = 1e-6
+    A_fd = np.zeros_like(A)
+    for j in range(pb.n_free):
+        zp, zm = z.copy(), z.copy()
+        zp[pb.free[j]] += h
+        zm[pb.free[j]] -= h
+        A_fd[:, j] = (pb.evaluate(zp, 0.5, False).residual - pb.evaluate(zm, 0.5, False).residual) / (2 * h)
+    err = np.abs(A - A_fd).max() / np.abs(A).max()
+    print(f"bordered tangent vs FD: max relative error {err:.2e} ({pb.n_free} unknowns)")
+    assert err < 1e-7
+    # the border is -g and the p_c diagonal is an explicit zero
+    assert upper[-1, -1] == 0.0
+
+
+def test_volume_gradient_matches_finite_differences():
+    pb = _problem()
+    z = _random_state(pb, seed=2)
+    ev = pb.evaluate(z, 0.0)
+    upper = ev.matrix.toarray()
+    g = -upper[:-1, -1]
+    h = 1e-6
+    g_fd = np.zeros(pb.n_free - 1)
+    for j in range(pb.n_free - 1):
+        zp, zm = z.copy(), z.copy()
+        zp[pb.free[j]] += h
+        zm[pb.free[j]] -= h
+        g_fd[j] = (pb.cavity_volume(zp) - pb.cavity_volume(zm)) / (2 * h)
+    assert np.abs(g - g_fd).max() < 1e-8 * np.abs(g).max()
+
+
+def test_undeformed_volume_of_cube_faces():
+    pb = _problem()
+    # the three loaded faces of the unit cube, normals out of the solid: V = -|cube|
+    assert abs(pb.cavity_volume(pb.zero_state()) + 1.0) < 1e-13
