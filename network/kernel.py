@@ -1,0 +1,351 @@
+"""Compiled kernel of the batched network integrator (numba; pure Python without it).
+
+One L-stable Rosenbrock method of order 2(3) (Shampine & Reichelt's ode23s scheme: one
+Jacobian and one LU per step, three function evaluations, continuous extension of order
+2) with adaptive steps, integrated system by system and piece by piece of the input
+schedule, so that every input jump is a step boundary. The right-hand side is Eq. S17 on
+a graph::
+
+    dV_j/dT = sum_e incidence[j, e] Q_e,
+    Q_e = 2 xi0_e dP_e / (1 + sqrt(1 + 4 beta_e xi0_e |dP_e|)),  dP_e = P_from - P_to,
+
+with P_j = P(dV_j) the actuator's cubic-Hermite pressure law on a regular dV grid (the
+library's raw data), extended linearly beyond the grid so that a small undershoot below
+dV = 0 stays well posed. The analytic Jacobian is exact.
+
+Everything here is arrays in, arrays out; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is optional: without it the same code runs (slowly) as Python
+    from numba import njit
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    HAVE_NUMBA = False
+
+    def njit(*args, **kwargs):
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
+#: Status codes per system.
+STATUS_OK, STATUS_RANGE, STATUS_STEP, STATUS_MAXSTEPS = 0, 1, 2, 3
+
+_D = 1.0 / (2.0 + math.sqrt(2.0))
+_E32 = 6.0 + math.sqrt(2.0)
+
+
+@njit(cache=True)
+def hermite(values, slopes, start, step, last, x):
+    """Cubic Hermite value and slope at x of a law sampled on a regular grid.
+
+    Parameters
+    ----------
+    values, slopes : ndarray, shape (n_grid,)
+        Law and its derivative at ``start + k step`` (NaN beyond ``last``).
+    start, step : float
+        Grid origin and spacing.
+    last : int
+        Index of the last valid node (>= 1).
+    x : float
+        Abscissa; linear extension with the end slope outside [start, start + last step]
+        (below 0 this is the library's own continuation).
+
+    Returns
+    -------
+    (float, float)
+        Value and derivative.
+    """
+    u = (x - start) / step
+    if u <= 0.0:
+        return values[0] + slopes[0] * (x - start), slopes[0]
+    if u >= last:
+        return values[last] + slopes[last] * (x - start - last * step), slopes[last]
+    k = int(u)
+    if k > last - 1:
+        k = last - 1
+    t = u - k
+    y0, y1 = values[k], values[k + 1]
+    m0, m1 = slopes[k] * step, slopes[k + 1] * step
+    t2 = t * t
+    t3 = t2 * t
+    val = ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * m0
+           + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * m1)
+    der = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * m0
+           + (-6 * t2 + 6 * t) * y1 + (3 * t2 - 2 * t) * m1) / step
+    return val, der
+
+
+@njit(cache=True)
+def _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f, J, P, dP, Q, want_jac):
+    """f = dV/dT (and J = df/dV if want_jac) of system s; fills P, dP (slopes) and Q."""
+    n_act = y.shape[0]
+    for j in range(n_act):
+        P[j], dP[j] = hermite(Pv[s, j], Ps[s, j], g0[s, j], gh[s, j], nl[s, j], y[j])
+        f[j] = 0.0
+        if want_jac:
+            for k in range(n_act):
+                J[j, k] = 0.0
+    for e in range(tfrom.shape[0]):
+        a, b = tfrom[e], tto[e]
+        pa = p_in if a < 0 else P[a]
+        pb = p_in if b < 0 else P[b]
+        drop = pa - pb
+        root = math.sqrt(1.0 + 4.0 * beta[s, e] * xi0[s, e] * abs(drop))
+        q = 2.0 * xi0[s, e] * drop / (1.0 + root)
+        Q[e] = q
+        if b >= 0:
+            f[b] += q
+        if a >= 0:
+            f[a] -= q
+        if want_jac:
+            g = xi0[s, e] / root
+            if a >= 0:
+                if b >= 0:
+                    J[b, a] += g * dP[a]
+                J[a, a] -= g * dP[a]
+            if b >= 0:
+                J[b, b] -= g * dP[b]
+                if a >= 0:
+                    J[a, b] += g * dP[b]
+
+
+@njit(cache=True)
+def _lu(A, piv):
+    """In-place LU with partial pivoting of a small dense matrix; False if singular."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if big == 0.0:
+            return False
+        if p != k:
+            for c in range(n):
+                tmp = A[k, c]
+                A[k, c] = A[p, c]
+                A[p, c] = tmp
+        for i in range(k + 1, n):
+            A[i, k] /= A[k, k]
+            for c in range(k + 1, n):
+                A[i, c] -= A[i, k] * A[k, c]
+    return True
+
+
+@njit(cache=True)
+def _solve(A, piv, b):
+    """Solve in place with the factors of :func:`_lu`."""
+    n = A.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+        for i in range(k + 1, n):
+            b[i] -= A[i, k] * b[k]
+    for k in range(n - 1, -1, -1):
+        for c in range(k + 1, n):
+            b[k] -= A[k, c] * b[c]
+        b[k] /= A[k, k]
+
+
+@njit(cache=True)
+def _emit(s, io, y, p_in, Pv, Ps, Kv, Ks, g0, gh, nl, tfrom, tto, xi0, beta,
+          dV_out, P_out, K_out, Q_out, Pin_out, f, J, P, dP, Q):
+    _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f, J, P, dP, Q, False)
+    for j in range(y.shape[0]):
+        dV_out[s, io, j] = y[j]
+        P_out[s, io, j] = P[j]
+        K_out[s, io, j] = hermite(Kv[s, j], Ks[s, j], g0[s, j], gh[s, j], nl[s, j], y[j])[0]
+    for e in range(Q.shape[0]):
+        Q_out[s, io, e] = Q[e]
+    Pin_out[s, io] = p_in
+
+
+@njit(cache=True)
+def integrate_batch(Pv, Ps, Kv, Ks, g0, gh, nl, dv_min, dv_max, tfrom, tto, xi0, beta,
+                    levels, switch, T_out, rtol, atol, range_tol, max_steps,
+                    dV_out, P_out, K_out, Q_out, Pin_out, status, T_stop, n_steps, n_reject):
+    """Integrate every system of the batch; results written into the output arrays.
+
+    Parameters
+    ----------
+    Pv, Ps, Kv, Ks : ndarray, shape (n_sys, n_act, n_grid)
+        Pressure and curvature values and slopes on the regular dV grid [-].
+    g0, gh : ndarray, shape (n_sys, n_act)
+        Grid origin and spacing [-].
+    nl : ndarray of int64, shape (n_sys, n_act)
+        Index of each curve's last valid grid node.
+    dv_min : float
+        Lower end of the valid dV range (the library's small negative tolerance) [-].
+    dv_max : ndarray, shape (n_sys, n_act)
+        Upper end of each actuator's valid dV range [-].
+    tfrom, tto : ndarray of int64, shape (n_tube,)
+        Actuator index of each tube's ends, -1 for the source.
+    xi0, beta : ndarray, shape (n_sys, n_tube)
+        Tube-law coefficients.
+    levels, switch : ndarray, shape (n_sys, n_pieces)
+        Input schedule (normalised pressure, start time of each piece).
+    T_out : ndarray, shape (n_T,)
+        Output times, increasing, in [0, T_out[-1]]; T_out[-1] is the horizon.
+    rtol, atol : float
+        Local error tolerances.
+    range_tol : float
+        A state below dv_min or above dv_max + range_tol stops the system.
+    max_steps : int
+        Per-system step limit.
+    dV_out, P_out, K_out : ndarray, shape (n_sys, n_T, n_act)
+    Q_out : ndarray, shape (n_sys, n_T, n_tube)
+    Pin_out : ndarray, shape (n_sys, n_T)
+        Filled with results (NaN after a stop).
+    status : ndarray of int64, shape (n_sys,)
+    T_stop, n_steps, n_reject : ndarray, shape (n_sys,)
+    """
+    n_sys, n_act = g0.shape
+    n_tube = tfrom.shape[0]
+    n_T = T_out.shape[0]
+    t_end = T_out[n_T - 1]
+    y = np.empty(n_act)
+    ynew = np.empty(n_act)
+    ytmp = np.empty(n_act)
+    f0 = np.empty(n_act)
+    f1 = np.empty(n_act)
+    f2 = np.empty(n_act)
+    k1 = np.empty(n_act)
+    k2 = np.empty(n_act)
+    k3 = np.empty(n_act)
+    J = np.empty((n_act, n_act))
+    W = np.empty((n_act, n_act))
+    piv = np.empty(n_act, dtype=np.int64)
+    P = np.empty(n_act)
+    dP = np.empty(n_act)
+    Q = np.empty(n_tube)
+    n_pieces = levels.shape[1]
+    for s in range(n_sys):
+        for j in range(n_act):
+            y[j] = 0.0
+        io = 0
+        steps = 0
+        rejects = 0
+        stat = STATUS_OK
+        t = 0.0
+        h = -1.0
+        for piece in range(n_pieces):
+            a = switch[s, piece]
+            b = switch[s, piece + 1] if piece + 1 < n_pieces else t_end
+            if b > t_end:
+                b = t_end
+            last = b >= t_end
+            if b <= a or a >= t_end:
+                continue
+            p_in = levels[s, piece]
+            t = a
+            while io < n_T and T_out[io] <= t:
+                _emit(s, io, y, p_in, Pv, Ps, Kv, Ks, g0, gh, nl, tfrom, tto, xi0, beta,
+                      dV_out, P_out, K_out, Q_out, Pin_out, f0, J, P, dP, Q)
+                io += 1
+            _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f0, J, P, dP, Q, True)
+            # Initial step from the scaled derivative (Hairer-Wanner II.4), every piece:
+            # an input jump resets the fast time scale.
+            d0 = 0.0
+            d1 = 0.0
+            for j in range(n_act):
+                sc = atol + rtol * abs(y[j])
+                d0 = max(d0, abs(y[j]) / sc)
+                d1 = max(d1, abs(f0[j]) / sc)
+            h = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            h = min(h, b - a)
+            while t < b:
+                if steps >= max_steps:
+                    stat = STATUS_MAXSTEPS
+                    break
+                if b - t <= h * 1.01:
+                    h = b - t
+                if h < 1e-14 * max(1.0, abs(t)):
+                    stat = STATUS_STEP
+                    break
+                for i in range(n_act):
+                    for c in range(n_act):
+                        W[i, c] = -h * _D * J[i, c]
+                    W[i, i] += 1.0
+                if not _lu(W, piv):
+                    h *= 0.5
+                    continue
+                for j in range(n_act):
+                    k1[j] = f0[j]
+                _solve(W, piv, k1)
+                for j in range(n_act):
+                    ytmp[j] = y[j] + 0.5 * h * k1[j]
+                _rhs(ytmp, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f1, J, P, dP, Q, False)
+                for j in range(n_act):
+                    k2[j] = f1[j] - k1[j]
+                _solve(W, piv, k2)
+                for j in range(n_act):
+                    k2[j] += k1[j]
+                    ynew[j] = y[j] + h * k2[j]
+                _rhs(ynew, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f2, J, P, dP, Q, False)
+                for j in range(n_act):
+                    k3[j] = f2[j] - _E32 * (k2[j] - f1[j]) - 2.0 * (k1[j] - f0[j])
+                _solve(W, piv, k3)
+                err = 0.0
+                for j in range(n_act):
+                    sc = atol + rtol * max(abs(y[j]), abs(ynew[j]))
+                    e = h / 6.0 * abs(k1[j] - 2.0 * k2[j] + k3[j]) / sc
+                    if e > err:
+                        err = e
+                # On rejection y, f0 and J are unchanged (the stages only use scratch).
+                if not math.isfinite(err):
+                    rejects += 1
+                    h *= 0.1
+                    continue
+                if err > 1.0:
+                    rejects += 1
+                    h *= max(0.1, 0.8 * err ** (-1.0 / 3.0))
+                    continue
+                steps += 1
+                t_new = b if b - t <= h else t + h
+                # Dense output (order 2) for the output times inside (t, t_new].
+                while io < n_T and (T_out[io] < t_new or (last and T_out[io] <= t_new)):
+                    th = (T_out[io] - t) / h
+                    for j in range(n_act):
+                        ytmp[j] = y[j] + h * (th * (1.0 - th) / (1.0 - 2.0 * _D) * k1[j]
+                                              + th * (th - 2.0 * _D) / (1.0 - 2.0 * _D) * k2[j])
+                    _emit(s, io, ytmp, p_in, Pv, Ps, Kv, Ks, g0, gh, nl, tfrom, tto, xi0, beta,
+                          dV_out, P_out, K_out, Q_out, Pin_out, f1, W, P, dP, Q)
+                    io += 1
+                t = t_new
+                for j in range(n_act):
+                    y[j] = ynew[j]
+                for j in range(n_act):
+                    if y[j] < dv_min or y[j] > dv_max[s, j] + range_tol:
+                        stat = STATUS_RANGE
+                if stat != STATUS_OK:
+                    break
+                h *= min(5.0, max(0.2, 0.8 * max(err, 1e-12) ** (-1.0 / 3.0)))
+                # f at the new point (FSAL) with its Jacobian for the next step
+                _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f0, J, P, dP, Q, True)
+            if stat != STATUS_OK:
+                break
+        status[s] = stat
+        T_stop[s] = t
+        n_steps[s] = steps
+        n_reject[s] = rejects
+        while io < n_T:
+            for j in range(n_act):
+                dV_out[s, io, j] = np.nan
+                P_out[s, io, j] = np.nan
+                K_out[s, io, j] = np.nan
+            for e in range(n_tube):
+                Q_out[s, io, e] = np.nan
+            Pin_out[s, io] = np.nan
+            io += 1

@@ -1,0 +1,120 @@
+"""The fast batched path against the reference path, and the response summary."""
+
+import numpy as np
+import pytest
+
+from actuator_fe.library import read_library, synthetic_curves
+from network.batch import simulate_batch, summarize
+from network.graph import Topology
+from network.kernel import hermite
+from network.reference import solve_reference
+from network.schedule import PulseSchedule
+from network.testing import stiff_plateau_curves, write_test_library
+
+
+@pytest.fixture(scope="module")
+def interp(tmp_path_factory):
+    path = write_test_library(tmp_path_factory.mktemp("lib") / "plateau.h5",
+                              stiff_plateau_curves(np.linspace(1.5e-3, 4e-3, 5)))
+    return read_library(path).interpolator()
+
+
+def test_kernel_hermite_is_the_library_interpolant(tmp_path):
+    lib = read_library(write_test_library(tmp_path / "syn.h5", synthetic_curves([1.5e-3, 4e-3])))
+    curves = lib.interpolator().curves(np.array([1.5e-3, 2.2e-3, 4e-3]))
+    rng = np.random.default_rng(0)
+    for j in range(3):
+        last = int(round(curves.dV_max[j] / curves.grid_step))
+        x = np.concatenate([rng.uniform(0, curves.dV_max[j], 200), [0.0, curves.dV_max[j], -5e-4]])
+        ours = np.array([hermite(curves.P_values[j], curves.P_slopes[j], curves.grid_start,
+                                 curves.grid_step, last, v) for v in x])
+        dV = np.zeros((x.size, 3))
+        dV[:, j] = x
+        np.testing.assert_allclose(ours[:, 0], curves.pressure(dV)[:, j], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(ours[:, 1], curves.pressure_slope(dV)[:, j], rtol=1e-9, atol=1e-10)
+
+
+def _random_chains(rng, n):
+    t = rng.uniform(1.5e-3, 4e-3, (n, 4))
+    xi = 10 ** rng.uniform(np.log10(31.4), np.log10(62863), (n, 4))
+    sched = PulseSchedule.rectangular(rng.uniform(0.5, 3.0, n), rng.uniform(0.02, 0.25, n))
+    return t, xi, sched
+
+
+def test_fast_path_matches_reference_on_random_chains(interp):
+    rng = np.random.default_rng(2024)
+    n = 3
+    t, xi, sched = _random_chains(rng, n)
+    batch = simulate_batch(interp.curves(t), Topology.chain(4), conductance=xi, schedule=sched,
+                           n_out=201)
+    assert batch.K.shape == (n, 201, 4) and batch.Q.shape == (n, 201, 4)
+    for i in range(n):
+        ref = solve_reference(interp.curves(t[i]), Topology.chain(4), conductance=xi[i],
+                              schedule=sched.system(i), n_out=201, method="LSODA",
+                              rtol=1e-7, atol=1e-10)
+        assert ref.ok and batch.ok[i], (ref.message, batch.message[i])
+        assert np.max(np.abs(ref.K - batch.K[i])) <= 1e-3
+        assert np.max(np.abs(ref.dV - batch.dV[i])) <= 1e-3
+
+
+def test_fast_path_matches_reference_minor_loss_branched(interp):
+    top = Topology(actuators=("a", "b", "c"),
+                   tubes=(("source", "a"), ("a", "b"), ("a", "c"), ("b", "c")))
+    length = np.array([[0.05, 0.2, 0.4, 0.3], [0.1, 0.1, 0.1, 0.6]])
+    radius = np.array([[0.381e-3, 0.381e-3, 0.254e-3, 0.79375e-3],
+                       [0.381e-3, 0.79375e-3, 0.381e-3, 0.254e-3]])
+    t = np.array([[4e-3, 2.9e-3, 1.5e-3], [2e-3, 3e-3, 4e-3]])
+    sched = PulseSchedule(levels=[[3.09, 0.0, 1.5, 0.0], [2.0, 0.0, 0.0, 0.0]],
+                          switch_times=[[0.0, 0.1, 0.3, 0.4], [0.0, 0.05, 0.05, 0.05]])
+    batch = simulate_batch(interp.curves(t), top, tube_length_m=length, tube_radius_m=radius,
+                           tube_law="minor-loss", schedule=sched, n_out=201)
+    for i in range(2):
+        ref = solve_reference(interp.curves(t[i]), top, tube_length_m=length[i],
+                              tube_radius_m=radius[i], tube_law="minor-loss",
+                              schedule=sched.system(i), n_out=201, method="BDF",
+                              rtol=1e-6, atol=1e-9)
+        assert ref.ok and batch.ok[i]
+        assert np.max(np.abs(ref.K - batch.K[i])) <= 1e-3
+        np.testing.assert_allclose(batch.Q[i], ref.Q, atol=1e-2 * np.abs(ref.Q).max())
+
+
+def test_batch_response_system_view(interp):
+    b = simulate_batch(interp.curves(np.full((2, 2), 3e-3)), Topology.chain(2),
+                       conductance=[[100.0, 50.0], [200.0, 30.0]],
+                       schedule=PulseSchedule.rectangular([1.0, 1.5], 0.1), n_out=11)
+    r = b.system(1)
+    assert r.actuator_names == ("a1", "a2") and r.K.shape == (11, 2)
+    np.testing.assert_array_equal(r.K, b.K[1])
+    assert r.P_in[0] == 1.5 and r.P_in[-1] == 0.0
+
+
+def test_summary_of_a_parabola_is_exact():
+    T = np.linspace(0, 1, 101)
+    peaks = np.array([[0.3137, 0.5], [0.71, 0.05]])
+    K = 1.0 - 4.0 * (T[None, :, None] - peaks[:, None, :]) ** 2    # (2, 101, 2)
+    s = summarize(T, K, threshold=0.0)
+    np.testing.assert_allclose(s.T_at_max, peaks, atol=1e-12)
+    np.testing.assert_allclose(s.K_max, 1.0, atol=1e-12)
+    # K > 0 where |T - peak| < 0.5, clipped to [0, 1]
+    exact = np.minimum(peaks + 0.5, 1) - np.maximum(peaks - 0.5, 0)
+    np.testing.assert_allclose(s.time_above, exact, atol=1e-3)
+
+
+def test_summary_refines_a_smooth_peak_and_threshold_broadcasts():
+    T = np.linspace(0, 1, 501)
+    K = np.exp(-((T - 0.4321) / 0.05) ** 2)[None, :, None] * np.array([1.0, 0.5])[None, None, :]
+    s = summarize(T, K, threshold=np.array([0.5, 0.25]))
+    np.testing.assert_allclose(s.T_at_max, 0.4321, atol=1e-4)
+    np.testing.assert_allclose(s.K_max, [[1.0, 0.5]], rtol=1e-4)
+    width = 2 * 0.05 * np.sqrt(np.log(2))                  # full width at half maximum
+    np.testing.assert_allclose(s.time_above, width, rtol=1e-4)
+    assert s.K_max.shape == (1, 2)
+
+
+def test_summary_ignores_nan_after_a_stop():
+    T = np.linspace(0, 1, 11)
+    K = np.linspace(0, 1, 11)[:, None].copy()
+    K[6:] = np.nan
+    s = summarize(T, K, threshold=0.25)
+    assert s.K_max[0] == pytest.approx(0.5) and s.T_at_max[0] == pytest.approx(0.5)
+    assert s.time_above[0] == pytest.approx(0.25)
