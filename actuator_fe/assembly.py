@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from actuator_fe.cavity import cavity_volume_terms
-from actuator_fe.kernels import stiffness_uu
+from actuator_fe.kernels import HAVE_NUMBA, mixed_tangent, scatter_add, stiffness_uu
 from actuator_fe.materials import Gent, point_response
 
 __all__ = ["SparsityPattern", "MixedProblem", "Evaluation"]
@@ -74,7 +74,7 @@ class SparsityPattern:
         for vals, keep, pos in zip(values, self._keep, self._pos):
             if vals is None:
                 continue
-            data += np.bincount(pos, weights=np.asarray(vals).ravel()[keep], minlength=self.nnz)
+            scatter_add(data, np.asarray(vals, dtype=float), keep, pos)
         return sp.csr_matrix((data, self.indices.copy(), self.indptr.copy()), shape=(self.n, self.n))
 
 
@@ -134,9 +134,12 @@ class MixedProblem:
         Material per subdomain name; every element must belong to exactly one.
     intorder : int
         Tetrahedral quadrature order (positive weights: 2, 5, 6, 7).
+    fused_kernels : bool
+        Form the material tangent inside the compiled element kernel (numba) instead
+        of storing it at every quadrature point (same result, faster).
     """
 
-    def __init__(self, tagged, materials: dict, intorder: int = 2):
+    def __init__(self, tagged, materials: dict, intorder: int = 2, fused_kernels: bool = True):
         import skfem as fem
 
         if intorder in (3, 4):
@@ -146,6 +149,7 @@ class MixedProblem:
             raise ValueError(f"MixedProblem: the mesh must be a first-order tetrahedral mesh, got {type(mesh).__name__}")
         self.tagged = tagged
         self.mesh = mesh
+        self.fused_kernels = fused_kernels
         names = list(materials)
         for name in names:
             tagged.subdomain(name)  # raises, listing the names present
@@ -296,15 +300,20 @@ class MixedProblem:
                     admissible = False
                     break
             p = np.einsum("ea,aeq->eq", z[part.pdofs], part.pvalues)
-            resp = point_response(part.material, F, p, tangent=tangent)
+            fused = tangent and HAVE_NUMBA and self.fused_kernels
+            resp = point_response(part.material, F, p, tangent=tangent and not fused)
             Pw = resp.stress * part.dx
             ru = np.einsum("cJeq,nJeq->enc", Pw, part.grads).reshape(-1, 30)
             rp = np.einsum("eq,aeq->ea", resp.constraint * part.dx, part.pvalues)
             R += np.bincount(part.udofs.ravel(), weights=ru.ravel(), minlength=self.n_total)
             R += np.bincount(part.pdofs.ravel(), weights=rp.ravel(), minlength=self.n_total)
-            if tangent:
-                Aw = resp.tangent * part.dx
-                kuu = stiffness_uu(Aw, part.grads)
+            if fused:
+                i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
+                _, d1, d2 = part.material.energy_derivatives(i1bar)
+                kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
+                mats += [kuu, kup.reshape(-1, 30 * 4), part.kpp[:, self._iu4, self._ju4]]
+            elif tangent:
+                kuu = stiffness_uu(resp.tangent * part.dx, part.grads)
                 kup = np.einsum("cJeq,nJeq,aeq->enca", resp.cof * part.dx, part.grads, part.pvalues,
                                 optimize=True).reshape(-1, 30 * 4)
                 mats += [kuu[:, self._iu30, self._ju30], kup, part.kpp[:, self._iu4, self._ju4]]

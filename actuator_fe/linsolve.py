@@ -134,7 +134,7 @@ class SymmetricSolver:
 
     def release(self) -> None:
         """Free PARDISO's internal memory."""
-        if self._pardiso is not None:
+        if getattr(self, "_pardiso", None) is not None:
             try:
                 self._pardiso.free_memory(everything=True)
             except Exception:

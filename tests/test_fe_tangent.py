@@ -65,3 +65,12 @@ def test_undeformed_volume_of_cube_faces():
     pb = _problem()
     # the three loaded faces of the unit cube, normals out of the solid: V = -|cube|
     assert abs(pb.cavity_volume(pb.zero_state()) + 1.0) < 1e-13
+
+
+def test_fused_kernel_equals_numpy_path():
+    pb = _problem()
+    z = _random_state(pb, seed=4)
+    a = pb.evaluate(z, 0.5).matrix
+    pb.fused_kernels = False
+    b = pb.evaluate(z, 0.5).matrix
+    assert np.abs((a - b).toarray()).max() < 1e-12 * np.abs(b.toarray()).max()

@@ -1,0 +1,171 @@
+"""`python -m actuator_fe inflate`: one inflation curve of the PneuNet actuator.
+
+Writes into ``--out``:
+
+- ``curves.csv``: one row per converged step, units in the column names
+  (``volume_change_m3``, ``pressure_Pa``, ``curvature_per_m``) plus the normalised
+  ``dV = dv/v0``, ``P = p/G``, ``K = kappa/kappa_ref`` and the Newton counts;
+- ``curves.json``: the same arrays, the stop reason, the settings, the mesh description
+  and timings;
+- ``curves.png``: P(dV) and K(dV), like the paper's Fig. 2d, e;
+- with ``--vtu``: ``vtu/inflation.pvd`` and one ``.vtu`` per step (ParaView).
+
+Exit status 0 when the curve ended at a physical stop (curvature, volume or Gent
+limit), 1 when the solver stopped on a numerical failure (the files are written
+anyway), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from actuator_fe.cli_base import UsageError
+from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
+
+HELP = "inflate one actuator (thickness in mm) under volume control and write its p-dv and kappa-dv curves"
+
+PRESET_NAMES = ("coarse", "library", "fine", "finer")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--thickness", type=float, required=True, metavar="MM",
+                        help="top-layer thickness t [mm], in [1.5, 4.0]")
+    parser.add_argument("--mesh", default="library",
+                        help="mesh preset (coarse, library, fine, finer) or a .msh file with its .json sidecar "
+                             "(default: library)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (created if missing)")
+    half = parser.add_mutually_exclusive_group()
+    half.add_argument("--half", dest="half", action="store_true", default=True,
+                      help="half model y >= 0 with a symmetry plane (default)")
+    half.add_argument("--full", dest="half", action="store_false", help="full model")
+    parser.add_argument("--vtu", action="store_true", help="also write ParaView .vtu files per step and a .pvd")
+    parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
+                        help="largest normalised volume change dv/v0 (default: the solver's)")
+    parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
+                        help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _check_args(args) -> None:
+    if not (math.isfinite(args.thickness) and 1.5 <= args.thickness <= 4.0):
+        raise UsageError(f"--thickness must be in [1.5, 4.0] mm (got {args.thickness:g})")
+    mesh_path = Path(args.mesh)
+    if args.mesh not in PRESET_NAMES and mesh_path.suffix != ".msh":
+        raise UsageError(f"--mesh must be one of {', '.join(PRESET_NAMES)} or a .msh file (got {args.mesh!r})")
+    if mesh_path.suffix == ".msh" and not mesh_path.is_file():
+        raise UsageError(f"--mesh file {args.mesh} does not exist")
+    if args.max_dv is not None and not (args.max_dv > 0):
+        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
+    if not (args.k_stop > 0):
+        raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
+    out = args.out
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out} cannot be created ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out} is not writable")
+
+
+def _load_mesh(args):
+    """The committed mesh when one matches (no gmsh needed), else build it with gmsh."""
+    from actuator_fe import mesh_io
+
+    if args.mesh.endswith(".msh"):
+        return mesh_io.read_msh(args.mesh)
+    name = f"actuator_t{args.thickness:.1f}_{'half' if args.half else 'full'}_{args.mesh}"
+    if name in mesh_io.committed_mesh_names() and abs(round(args.thickness, 1) - args.thickness) < 1e-12:
+        return mesh_io.load_committed_mesh(name)
+    from actuator_fe.meshing import build_actuator_mesh
+
+    return build_actuator_mesh(args.thickness * 1e-3, preset=args.mesh, half=args.half)
+
+
+def _progress_bar(k_stop: float, enabled: bool):
+    if not enabled:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=k_stop, unit="K", file=sys.stderr, dynamic_ncols=True,
+               bar_format="{l_bar}{bar}| K {n:.3f}/{total:.2f} [{elapsed}<{remaining}{postfix}]")
+
+    def update(info):
+        k = info["K"] if np.isfinite(info["K"]) else 0.0
+        bar.n = float(min(max(k, 0.0), k_stop))
+        bar.set_postfix_str(f"step {info['step']}, dV {info['dV']:.3f}, P {info['pressure_Pa'] / G_PA:.3f}, "
+                            f"{info['iterations']} its")
+        bar.refresh()
+
+    return bar, update
+
+
+def _write_outputs(out: Path, result, tagged, args) -> None:
+    dv = result.volume_change_m3
+    P = result.pressure_Pa / G_PA
+    K = result.curvature_per_m / KAPPA_REF_PER_M
+    cols = {"volume_change_m3": dv, "dV": dv / V0_M3, "pressure_Pa": result.pressure_Pa, "P": P,
+            "curvature_per_m": result.curvature_per_m, "K": K, "converged": result.converged.astype(int),
+            "newton_iterations": result.newton_iterations, "residual_norm": result.residual_norms}
+    with open(out / "curves.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        for row in zip(*cols.values()):
+            w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else int(v) for v in row])
+    meta = {k: v for k, v in (tagged.meta or {}).items() if isinstance(v, (int, float, str, bool, dict, list))}
+    doc = {"thickness_mm": args.thickness, "mesh": args.mesh, "half": bool(args.half),
+           "units": {"volume_change_m3": "m^3", "pressure_Pa": "Pa", "curvature_per_m": "1/m",
+                     "dV": "dv / v0, v0 = 4078.125 mm^3", "P": "p / G, G = 19.43 kPa",
+                     "K": "kappa / kappa_ref, kappa_ref = pi / 75 mm"},
+           "stop_reason": result.stop_reason, "success": result.success, "message": result.message,
+           "n_dofs": result.n_dofs, "wall_time_s": result.wall_time_s, "volume_factor": result.volume_factor,
+           "timings": result.timings, "settings": result.settings, "mesh_meta": meta,
+           "curves": {k: np.asarray(v).tolist() for k, v in cols.items()}}
+    (out / "curves.json").write_text(json.dumps(doc, indent=1, default=float))
+    from actuator_fe.plot_curves import save_curves_png
+
+    save_curves_png(out / "curves.png", dv / V0_M3, P, K,
+                    title=f"t = {args.thickness:g} mm, mesh {args.mesh}: {result.stop_reason}")
+
+
+def run(args) -> int:
+    _check_args(args)
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.solver import InflationSettings, inflate
+
+    tagged = _load_mesh(args)
+    kw = dict(volume_scale_m3=V0_M3, curvature_stop=args.k_stop)
+    if args.max_dv is not None:
+        kw["max_volume_change"] = args.max_dv
+    settings = InflationSettings(**kw)
+    on_step = None
+    if args.vtu:
+        from actuator_fe.vtu import VtuSeries
+
+        material_index = np.zeros(tagged.mesh.nelements, dtype=np.int32)
+        material_index[np.asarray(tagged.subdomain("elite"))] = 1
+        series = VtuSeries(args.out / "vtu", tagged.mesh, material_index)
+        nv = tagged.mesh.nvertices
+
+        def on_step(problem, z, info):
+            series.write(info["dV"], problem.nodal_displacement(z)[:nv])
+
+    bar, update = _progress_bar(args.k_stop, not args.no_progress)
+    try:
+        result = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, settings,
+                         progress=update, on_step=on_step)
+    finally:
+        if bar is not None:
+            bar.close()
+    _write_outputs(args.out, result, tagged, args)
+    print(f"{result.stop_reason}: {result.message}; {len(result.volume_change_m3)} points, "
+          f"{result.n_dofs} dofs, {result.wall_time_s:.1f} s -> {args.out}", file=sys.stderr)
+    return 0 if result.success else 1

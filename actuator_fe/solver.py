@@ -1,0 +1,488 @@
+"""Volume-controlled inflation: bordered Newton with adaptive volume continuation.
+
+``inflate`` drives the cavity volume of a `TaggedMesh` from its undeformed value up,
+step by step. At each step the cavity pressure is the Lagrange multiplier of the volume
+constraint and the whole bordered system is solved by Newton's method (factored as a
+whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singular).
+
+- Predictor: secant extrapolation of the two last converged states (all unknowns).
+- Safeguard: backtracking on the step length when a trial state is inadmissible
+  (``J <= 0`` at a quadrature point, or a Gent material at its locking limit) or does
+  not reduce the scaled residual.
+- Step control: the volume increment grows by ``growth`` after an easy step and is
+  halved after a failed one; below ``min_increment`` the run stops with a reason.
+- Stops: curvature ``K = kappa/kappa_ref`` reaches ``curvature_stop``, the volume
+  change reaches ``max_volume_change``, a Gent material nears its limit, ``max_steps``,
+  or a failure. Each stop is recorded in `InflationResult.stop_reason`, never raised.
+
+Volume of a symmetric model: each symmetry plane that touches the cavity halves the
+modelled cavity, so the reported (full actuator) volume is ``2^k`` times the modelled
+one for ``k`` such planes (1 for a half actuator, 3 for a sphere octant), unless
+``meta['volume_factor']`` states it. A mesh with ``meta['half'] = True`` whose symmetry
+plane does not touch the cavity is rejected as inconsistent.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from actuator_fe.assembly import MixedProblem
+from actuator_fe.curvature import fit_circle_curvature
+from actuator_fe.linsolve import SymmetricSolver
+
+__all__ = ["inflate", "InflationSettings", "InflationResult", "StopReason", "REFERENCE_CURVATURE_PER_M"]
+
+#: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
+REFERENCE_CURVATURE_PER_M = math.pi / 0.075
+
+
+class StopReason:
+    """Why a continuation stopped (the strings stored in `InflationResult.stop_reason`)."""
+
+    CURVATURE_REACHED = "curvature_reached"
+    MAX_VOLUME = "max_volume_reached"
+    GENT_LIMIT = "gent_limit"
+    MAX_STEPS = "max_steps"
+    INCREMENT_TOO_SMALL = "increment_below_minimum"
+    SUCCESSFUL = (CURVATURE_REACHED, MAX_VOLUME, GENT_LIMIT)
+
+
+@dataclass(frozen=True, kw_only=True)
+class InflationSettings:
+    """Tolerances and continuation controls (echoed in every result for provenance).
+
+    Volumes are normalised by ``volume_scale_m3`` (default: the undeformed cavity volume
+    of the full model).
+
+    Parameters
+    ----------
+    max_volume_change : float
+        Largest normalised volume change ``dV``; stops there.
+    initial_increment, min_increment, max_increment : float
+        Normalised volume increments of the continuation.
+    growth : float
+        Increment factor after a step that took at most ``easy_iterations``.
+    cutback : float
+        Increment factor after a failed step.
+    easy_iterations : int
+        Newton iterations counted as an easy step.
+    curvature_stop : float
+        Stop when ``K = kappa/kappa_ref`` reaches this (ignored without a bottom edge).
+    reference_curvature_per_m : float
+        kappa_ref [1/m].
+    max_steps : int
+        Largest number of converged steps.
+    residual_tol : float
+        Convergence when the scaled residual norm (forces over ``G_min`` times the
+        cavity area, pressure equations over the solid volume, volume constraint over
+        the cavity volume) falls below this.
+    max_newton_iterations : int
+        Newton iterations (linear solves) per attempt before the step counts as failed.
+    newton : {'modified', 'full'}
+        'full': a fresh tangent and factorisation every iteration. 'modified': keep
+        the factors (across steps too) while the residual contracts well.
+    refresh_ratio : float
+        Modified Newton refreshes the tangent after an iteration that reduced the
+        scaled residual by less than this factor.
+    max_backtracks : int
+        Step-length halvings per Newton iteration.
+    residual_growth : float
+        A Newton step with fresh factors is accepted when the trial state is admissible
+        and its scaled residual is below this factor times the current one (the
+        scaled norm mixes units, so strict decrease would stall good steps); steps with
+        reused factors must decrease it.
+    gent_stop_fraction : float
+        Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
+    predictor : {'secant', 'none'}
+        Start of each step.
+    quadrature_order : int
+        Tetrahedral quadrature order (2, 5, 6 or 7: positive weights).
+    linear_solver : {'auto', 'pardiso', 'superlu'}
+        Sparse direct solver.
+    volume_scale_m3 : float or None
+        Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
+    """
+
+    max_volume_change: float = 20.0
+    initial_increment: float = 0.05
+    min_increment: float = 1e-4
+    max_increment: float = 0.5
+    growth: float = 1.5
+    cutback: float = 0.5
+    easy_iterations: int = 6
+    curvature_stop: float = 2.0
+    reference_curvature_per_m: float = REFERENCE_CURVATURE_PER_M
+    max_steps: int = 400
+    residual_tol: float = 1e-8
+    max_newton_iterations: int = 25
+    newton: str = "modified"
+    refresh_ratio: float = 0.1
+    max_backtracks: int = 8
+    residual_growth: float = 10.0
+    gent_stop_fraction: float = 0.98
+    predictor: str = "secant"
+    quadrature_order: int = 2
+    linear_solver: str = "auto"
+    volume_scale_m3: float | None = None
+
+    def __post_init__(self):
+        positive = ("max_volume_change", "initial_increment", "min_increment", "max_increment",
+                    "residual_tol", "reference_curvature_per_m", "curvature_stop")
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"InflationSettings: `{name}` must be finite and > 0, got {v!r}")
+        if not self.min_increment <= self.initial_increment <= self.max_increment:
+            raise ValueError("InflationSettings: need `min_increment` <= `initial_increment` <= `max_increment`")
+        if not self.growth >= 1.0:
+            raise ValueError(f"InflationSettings: `growth` must be >= 1, got {self.growth!r}")
+        if not 0.0 < self.cutback < 1.0:
+            raise ValueError(f"InflationSettings: `cutback` must lie in (0, 1), got {self.cutback!r}")
+        for name in ("easy_iterations", "max_steps", "max_newton_iterations"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
+        if not self.residual_growth >= 1.0:
+            raise ValueError("InflationSettings: `residual_growth` must be >= 1")
+        if not (isinstance(self.max_backtracks, int) and self.max_backtracks >= 0):
+            raise ValueError("InflationSettings: `max_backtracks` must be an integer >= 0")
+        if not 0.0 < self.gent_stop_fraction <= 1.0:
+            raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
+        if self.newton not in ("modified", "full"):
+            raise ValueError(f"InflationSettings: `newton` must be 'modified' or 'full', got {self.newton!r}")
+        if not 0.0 < self.refresh_ratio < 1.0:
+            raise ValueError("InflationSettings: `refresh_ratio` must lie in (0, 1)")
+        if self.predictor not in ("secant", "none"):
+            raise ValueError(f"InflationSettings: `predictor` must be 'secant' or 'none', got {self.predictor!r}")
+        if self.quadrature_order not in (2, 5, 6, 7):
+            raise ValueError("InflationSettings: `quadrature_order` must be 2, 5, 6 or 7 (positive weights)")
+        if self.linear_solver not in ("auto", "pardiso", "superlu"):
+            raise ValueError("InflationSettings: `linear_solver` must be 'auto', 'pardiso' or 'superlu'")
+        if self.volume_scale_m3 is not None and not (self.volume_scale_m3 > 0):
+            raise ValueError("InflationSettings: `volume_scale_m3` must be > 0 or None")
+
+
+@dataclass(frozen=True, kw_only=True)
+class InflationResult:
+    """One inflation curve. Point 0 is the undeformed state (0, 0, 0); only converged
+    states are recorded, so ``converged`` is all True (kept for the library's flags).
+
+    Attributes
+    ----------
+    volume_change_m3 : ndarray, shape (n,)
+        Cavity volume change of the full model [m^3].
+    pressure_Pa : ndarray, shape (n,)
+        Cavity gauge pressure [Pa].
+    curvature_per_m : ndarray, shape (n,)
+        Bending curvature of the bottom edge [1/m] (NaN without a ``bottom_edge``).
+    converged : ndarray of bool, shape (n,)
+    newton_iterations : ndarray of int, shape (n,)
+        Newton iterations of the successful attempt of each step (0 for point 0).
+    residual_norms : ndarray, shape (n,)
+        Final scaled residual norm per point.
+    cavity_volume_m3 : ndarray, shape (n,)
+        Cavity volume of the full model [m^3].
+    gent_fraction : ndarray, shape (n,)
+        Largest ``(I1bar - 3)/Jm`` in the Gent materials [-].
+    residual_histories : tuple of ndarray
+        Scaled residual norm after each Newton iteration, per point.
+    stop_reason : str
+        One of `StopReason`'s strings.
+    success : bool
+        True for a physical stop (curvature, volume or Gent limit reached).
+    message : str
+        Human-readable detail of the stop.
+    wall_time_s : float
+    n_dofs : int
+        Free unknowns of the bordered system.
+    volume_factor : int
+        Full-model volume over modelled volume.
+    volume_scale_m3 : float
+        The volume normalisation used [m^3].
+    timings : dict
+        Accumulated wall times [s] ('assembly', 'factor', 'solve') and counts.
+    settings : dict
+        The `InflationSettings`, as a dict.
+    """
+
+    volume_change_m3: np.ndarray
+    pressure_Pa: np.ndarray
+    curvature_per_m: np.ndarray
+    converged: np.ndarray
+    newton_iterations: np.ndarray
+    residual_norms: np.ndarray
+    cavity_volume_m3: np.ndarray
+    gent_fraction: np.ndarray
+    residual_histories: tuple
+    stop_reason: str
+    success: bool
+    message: str
+    wall_time_s: float
+    n_dofs: int
+    volume_factor: int
+    volume_scale_m3: float
+    timings: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+
+
+def volume_factor_of(problem: MixedProblem) -> int:
+    """Full-model cavity volume over the modelled one (see the module docstring)."""
+    meta = problem.tagged.meta or {}
+    if "volume_factor" in meta:
+        return int(meta["volume_factor"])
+    k = len(problem.symmetry_cuts_cavity)
+    if meta.get("half") and k == 0:
+        raise ValueError("inflate: mesh meta says half=True but no symmetry plane touches the cavity")
+    return 2 ** k
+
+
+class _Newton:
+    """Newton iterations of one volume step, with timing counters."""
+
+    def __init__(self, problem: MixedProblem, settings: InflationSettings, solver: SymmetricSolver):
+        self.pb = problem
+        self.s = settings
+        self.solver = solver
+        self.assembly_time_s = 0.0
+        self.n_assembly = 0
+        self.tangent_time_s = 0.0
+        self.n_tangent = 0
+        self.have_factors = False
+        self.n_iterations = 0
+        pb = problem
+        self.is_u = pb.free < pb.n_u
+        self.is_p = (pb.free >= pb.n_u) & (pb.free < pb.pc_index)
+        self.is_c = pb.free == pb.pc_index
+        g_min = min(part.material.shear_modulus_Pa for part in pb.parts)
+        self.force_scale = g_min * float(np.sum(pb.cav_dA))
+        self.solid_volume = float(sum(np.sum(part.dx) for part in pb.parts))
+
+    def evaluate(self, z, vt, tangent=True):
+        t0 = time.perf_counter()
+        ev = self.pb.evaluate(z, vt, tangent=tangent)
+        dt = time.perf_counter() - t0
+        self.assembly_time_s += dt
+        self.n_assembly += 1
+        if tangent:
+            self.tangent_time_s += dt
+            self.n_tangent += 1
+        return ev
+
+    def norm(self, ev, v0) -> float:
+        r = ev.residual
+        return math.sqrt(float(np.sum((r[self.is_u] / self.force_scale) ** 2))
+                         + float(np.sum((r[self.is_p] / self.solid_volume) ** 2))
+                         + float(np.sum((r[self.is_c] / v0) ** 2)))
+
+    def run(self, z, vt, v0):
+        """Iterate from ``z`` to the target volume ``vt``; returns (ok, z, ev, its, history, msg).
+
+        Full Newton assembles and factors the tangent at every iteration. Modified
+        Newton keeps the last factors (also across steps) while the scaled residual
+        contracts by at least ``refresh_ratio`` per iteration, and refreshes them
+        otherwise (a re-solve costs a few percent of a factorisation, FE-NOTES.md).
+        Trial states of the line search need only the residual.
+        """
+        s, pb = self.s, self.pb
+        modified = s.newton == "modified"
+        ev = self.evaluate(z, vt, tangent=False)
+        if not ev.admissible:
+            return False, z, ev, 0, [], "inadmissible start"
+        rn = self.norm(ev, v0)
+        history = [rn]
+        if rn < s.residual_tol:
+            return True, z, ev, 0, history, ""
+        refresh = not (modified and self.have_factors)
+        for it in range(1, s.max_newton_iterations + 1):
+            fresh = False
+            if refresh:
+                evk = self.evaluate(z, vt, tangent=True)
+                try:
+                    self.solver.factor(evk.matrix)
+                except Exception as exc:  # PARDISO errors, singular factors
+                    self.have_factors = False
+                    return False, z, ev, it, history, f"factorisation failed: {exc}"
+                self.have_factors, fresh = True, True
+            dz = self.solver.solve(-ev.residual)
+            self.n_iterations += 1
+            alpha, accepted, evt, rnt = 1.0, False, None, np.inf
+            if np.all(np.isfinite(dz)):
+                for _ in range(s.max_backtracks + 1 if fresh else 1):
+                    zt = z.copy()
+                    zt[pb.free] += alpha * dz
+                    evt = self.evaluate(zt, vt, tangent=False)
+                    if evt.admissible:
+                        rnt = self.norm(evt, v0)
+                        # a fresh Newton step may raise the mixed-unit residual for a
+                        # while; only stale factors must show a decrease
+                        bound = rn * (s.residual_growth if fresh else 1.0)
+                        if rnt < bound or rnt < s.residual_tol:
+                            accepted = True
+                            break
+                    alpha *= 0.5
+            if not accepted:
+                if not fresh:  # stale factors: refresh them and try again
+                    refresh = True
+                    continue
+                detail = ("non-finite correction" if evt is None else
+                          "inadmissible states" if not evt.admissible else "no decrease of the residual")
+                return False, z, ev, it, history, f"line search failed ({detail})"
+            contraction = rnt / rn
+            z, ev, rn = zt, evt, rnt
+            history.append(rn)
+            if rn < s.residual_tol:
+                return True, z, ev, it, history, ""
+            refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
+        return False, z, ev, s.max_newton_iterations, history, "no convergence in max_newton_iterations"
+
+
+def _curvature(problem: MixedProblem, z: np.ndarray) -> float:
+    edges = problem.tagged.edges
+    if "bottom_edge" not in edges:
+        return float("nan")
+    idx = np.asarray(edges["bottom_edge"])
+    U = problem.nodal_displacement(z)
+    x = problem.X[:, idx] + U[idx].T
+    return fit_circle_curvature(x[0], x[2])
+
+
+def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = None, progress=None,
+            on_step=None) -> InflationResult:
+    """Inflate a tagged mesh under volume control, from zero volume change up.
+
+    Parameters
+    ----------
+    tagged_mesh : TaggedMesh
+        Regions: the subdomains named in ``materials``, boundary ``cavity``, optional
+        ``clamp``, symmetry planes (``tagged_mesh.symmetry``), optional edge
+        ``bottom_edge`` (curvature).
+    materials : dict[str, Gent or NeoHookean]
+        Material per subdomain name.
+    settings : InflationSettings, optional
+    progress : callable, optional
+        Called with a dict after each converged step (keys ``step``, ``dV``,
+        ``volume_change_m3``, ``pressure_Pa``, ``K``, ``iterations``, ``increment``).
+    on_step : callable, optional
+        ``on_step(problem, z, info)`` after each converged step, including point 0
+        (for writing deformed shapes).
+
+    Returns
+    -------
+    InflationResult
+    """
+    t_start = time.perf_counter()
+    s = settings or InflationSettings()
+    pb = MixedProblem(tagged_mesh, materials, intorder=s.quadrature_order)
+    factor = volume_factor_of(pb)
+    solver = SymmetricSolver(s.linear_solver)
+    newton = _Newton(pb, s, solver)
+
+    z = pb.zero_state()
+    v_model0 = pb.cavity_volume(z)
+    if not v_model0 > 0:
+        raise ValueError(f"inflate: the undeformed cavity volume is {v_model0!r} m^3; "
+                         "the 'cavity' facets must enclose a volume with normals pointing into it")
+    scale = s.volume_scale_m3 or factor * v_model0
+    kref = s.reference_curvature_per_m
+    k_stop_active = "bottom_edge" in tagged_mesh.edges
+
+    rec = dict(dv=[0.0], p=[0.0], kappa=[_curvature(pb, z) if k_stop_active else float("nan")],
+               its=[0], res=[0.0], vol=[factor * v_model0], gent=[0.0], hist=[np.zeros(0)])
+    if on_step is not None:
+        on_step(pb, z, dict(step=0, dV=0.0, pressure_Pa=0.0, K=0.0))
+    history_z = [z.copy()]
+    history_dv = [0.0]
+    inc = s.initial_increment
+    reason, message = StopReason.MAX_STEPS, f"stopped after max_steps = {s.max_steps} steps"
+    step = 0
+    while step < s.max_steps:
+        dv_prev = history_dv[-1]
+        dv_new = min(dv_prev + inc, s.max_volume_change)
+        vt = (v_model0 + (dv_new * scale) / factor)
+        # predictor
+        z0 = history_z[-1]
+        if s.predictor == "secant" and len(history_z) >= 2:
+            ratio = (dv_new - dv_prev) / (history_dv[-1] - history_dv[-2])
+            zp = z0 + ratio * (z0 - history_z[-2])
+            if not pb.evaluate(zp, vt, tangent=False).admissible:
+                zp = z0
+        else:
+            zp = z0
+        ok, zn, ev, its, hist, msg = newton.run(zp, vt, v_model0)
+        if not ok and zp is not z0:  # retry once from the last converged state
+            ok, zn, ev, its2, hist, msg = newton.run(z0, vt, v_model0)
+            its += its2
+        if not ok:
+            inc *= s.cutback
+            if inc < s.min_increment:
+                if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:
+                    reason = StopReason.GENT_LIMIT
+                    message = (f"Newton failed near the Gent limit ((I1bar-3)/Jm = {rec['gent'][-1]:.3f}) "
+                               f"at dV = {dv_prev:.4g}: {msg}")
+                else:
+                    reason = StopReason.INCREMENT_TOO_SMALL
+                    message = f"increment below min_increment at dV = {dv_prev:.4g}: {msg}"
+                break
+            continue
+        step += 1
+        z = zn
+        pc = float(z[pb.pc_index])
+        kappa = _curvature(pb, z) if k_stop_active else float("nan")
+        rec["dv"].append(dv_new)
+        rec["p"].append(pc)
+        rec["kappa"].append(kappa)
+        rec["its"].append(its)
+        rec["res"].append(hist[-1])
+        rec["vol"].append(factor * ev.volume)
+        rec["gent"].append(ev.gent_fraction)
+        rec["hist"].append(np.asarray(hist[1:]))
+        history_z = [history_z[-1], z.copy()]
+        history_dv = [history_dv[-1], dv_new]
+        info = dict(step=step, dV=dv_new, volume_change_m3=dv_new * scale, pressure_Pa=pc,
+                    K=kappa / kref, iterations=its, increment=inc)
+        if progress is not None:
+            progress(info)
+        if on_step is not None:
+            on_step(pb, z, info)
+        if k_stop_active and kappa / kref >= s.curvature_stop:
+            reason, message = StopReason.CURVATURE_REACHED, f"K = {kappa / kref:.4g} >= {s.curvature_stop}"
+            break
+        if ev.gent_fraction >= s.gent_stop_fraction:
+            reason = StopReason.GENT_LIMIT
+            message = f"(I1bar-3)/Jm = {ev.gent_fraction:.4f} >= {s.gent_stop_fraction}"
+            break
+        if dv_new >= s.max_volume_change * (1 - 1e-12):
+            reason, message = StopReason.MAX_VOLUME, f"dV = {dv_new:.4g} reached max_volume_change"
+            break
+        if its <= s.easy_iterations:
+            inc = min(inc * s.growth, s.max_increment)
+    solver.release()
+    n = len(rec["dv"])
+    timings = dict(assembly_s=newton.assembly_time_s, n_assembly=newton.n_assembly,
+                   tangent_assembly_s=newton.tangent_time_s, n_tangent_assembly=newton.n_tangent,
+                   factor_s=solver.factor_time_s, n_factor=solver.n_factor,
+                   solve_s=solver.solve_time_s, n_solve=solver.n_solve,
+                   newton_iterations=newton.n_iterations, linear_solver=solver.backend)
+    return InflationResult(
+        volume_change_m3=np.asarray(rec["dv"]) * scale,
+        pressure_Pa=np.asarray(rec["p"]),
+        curvature_per_m=np.asarray(rec["kappa"]),
+        converged=np.ones(n, dtype=bool),
+        newton_iterations=np.asarray(rec["its"], dtype=int),
+        residual_norms=np.asarray(rec["res"]),
+        cavity_volume_m3=np.asarray(rec["vol"]),
+        gent_fraction=np.asarray(rec["gent"]),
+        residual_histories=tuple(rec["hist"]),
+        stop_reason=reason,
+        success=reason in StopReason.SUCCESSFUL,
+        message=message,
+        wall_time_s=time.perf_counter() - t_start,
+        n_dofs=pb.n_free,
+        volume_factor=factor,
+        volume_scale_m3=float(scale),
+        timings=timings,
+        settings=asdict(s),
+    )

@@ -1,0 +1,98 @@
+"""Benchmark of the FE inflation solver per mesh preset (``make bench-fe``).
+
+For each preset: dofs, tangent assembly time per Newton iteration, one factorisation,
+Newton iterations per volume step, the time of one full curve, the peak memory of the
+process, and the ratio (time per Newton iteration) / (one factorisation). Each preset
+runs in its own process so that the peak memory is its own. Not a test: it measures.
+
+    python bench/bench_fe.py [--presets coarse library] [--thickness 2.9] [--max-dv DV]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+
+def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str) -> dict:
+    from actuator_fe import mesh_io
+    from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.solver import InflationSettings, inflate
+
+    t0 = time.perf_counter()
+    name = f"actuator_t{thickness_mm:.1f}_half_{preset}"
+    if name in mesh_io.committed_mesh_names():
+        tagged = mesh_io.load_committed_mesh(name)
+    else:
+        from actuator_fe.meshing import build_actuator_mesh
+
+        tagged = build_actuator_mesh(thickness_mm * 1e-3, preset=preset, half=True)
+    t_mesh = time.perf_counter() - t0
+    kw = dict(volume_scale_m3=V0_M3, newton=newton)
+    if max_dv is not None:
+        kw["max_volume_change"] = max_dv
+    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, InflationSettings(**kw))
+    tm = r.timings
+    its = max(tm["newton_iterations"], 1)
+    steps = max(len(r.volume_change_m3) - 1, 1)
+    factor = tm["factor_s"] / max(tm["n_factor"], 1)
+    tangent = tm["tangent_assembly_s"] / max(tm["n_tangent_assembly"], 1)
+    residual = ((tm["assembly_s"] - tm["tangent_assembly_s"])
+                / max(tm["n_assembly"] - tm["n_tangent_assembly"], 1))
+    per_it = (tm["assembly_s"] + tm["factor_s"] + tm["solve_s"]) / its
+    return dict(preset=preset, thickness_mm=thickness_mm, dofs=r.n_dofs, elements=int(tagged.mesh.nelements),
+                mesh_s=t_mesh, tangent_assembly_s=tangent, residual_assembly_s=residual, factor_s=factor,
+                solve_s=tm["solve_s"] / max(tm["n_solve"], 1), steps=steps, its_per_step=its / steps,
+                factors_per_step=tm["n_factor"] / steps, curve_s=r.wall_time_s, per_iteration_s=per_it,
+                ratio=per_it / factor, full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
+                peak_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                stop=r.stop_reason, dV_end=float(r.volume_change_m3[-1] / V0_M3),
+                K_end=float(r.curvature_per_m[-1] / KAPPA_REF_PER_M), solver=tm["linear_solver"])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--presets", nargs="+", default=["coarse", "library"])
+    ap.add_argument("--thickness", type=float, default=2.9, help="top-layer thickness [mm]")
+    ap.add_argument("--max-dv", type=float, default=None, help="largest dv/v0 (default: the solver's)")
+    ap.add_argument("--newton", default="modified", choices=["modified", "full"])
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        print(json.dumps(worker(args.presets[0], args.thickness, args.max_dv, args.newton)))
+        return 0
+    rows = []
+    for preset in args.presets:
+        cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--presets", preset,
+               "--thickness", str(args.thickness), "--newton", args.newton]
+        if args.max_dv is not None:
+            cmd += ["--max-dv", str(args.max_dv)]
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        if out.returncode != 0:
+            print(f"{preset}: failed\n{out.stderr[-2000:]}", file=sys.stderr)
+            continue
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(f"{preset}: done in {rows[-1]['curve_s']:.1f} s", file=sys.stderr)
+    cols = [("preset", "{:>8}"), ("dofs", "{:>7d}"), ("tangent_assembly_s", "{:>8.3f}"),
+            ("residual_assembly_s", "{:>8.3f}"), ("factor_s", "{:>7.3f}"), ("solve_s", "{:>7.3f}"),
+            ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"),
+            ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
+            ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
+    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st",
+             "curve[s]", "peak[MB]", "ratio", "fullN", "stop", "dV_end", "K_end"]
+    print(f"FE benchmark, t = {args.thickness} mm, half model, Newton '{args.newton}', "
+          f"{os.cpu_count()} CPUs; ratio = (time per Newton iteration) / (one factorisation)")
+    print(" ".join(f"{h:>{len(fmt.format(rows[0][c]) if rows else h)}}" for h, (c, fmt) in zip(heads, cols)))
+    for row in rows:
+        print(" ".join(fmt.format(row[c]) for c, fmt in cols))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""The coarse PneuNet actuator (committed meshes): half model against full model, and
+the basic physics of the curves (zero response at zero volume, bending towards the
+bottom layer, pressure rising then flattening)."""
+
+import numpy as np
+import pytest
+
+from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
+from actuator_fe.materials import ecoflex, elite_double
+from actuator_fe.mesh_io import load_committed_mesh
+from actuator_fe.solver import InflationSettings, inflate
+
+MATERIALS = {"ecoflex": ecoflex(), "elite": elite_double()}
+
+
+def _run(name, max_dv, **kw):
+    settings = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=max_dv, initial_increment=0.2,
+                                 max_increment=0.4, **kw)
+    return inflate(load_committed_mesh(name), MATERIALS, settings)
+
+
+@pytest.fixture(scope="module")
+def half_t4():
+    return _run("actuator_t4.0_half_coarse", 0.6)
+
+
+def test_half_model_matches_full_model(half_t4):
+    full = _run("actuator_t4.0_full_coarse", 0.6)
+    half = half_t4
+    assert half.volume_factor == 2 and full.volume_factor == 1
+    assert half.success and full.success
+    dv = half.volume_change_m3[1:]
+    p_full = np.interp(dv, full.volume_change_m3, full.pressure_Pa)
+    k_full = np.interp(dv, full.volume_change_m3, full.curvature_per_m)
+    dp = np.max(np.abs(half.pressure_Pa[1:] - p_full) / np.abs(p_full))
+    dk = np.max(np.abs(half.curvature_per_m[1:] - k_full) / np.abs(k_full))
+    print(f"\nhalf ({half.n_dofs} dofs) vs full ({full.n_dofs} dofs) at dV = {np.round(dv / V0_M3, 3)}: "
+          f"max relative difference in p {dp:.2e}, in kappa {dk:.2e}")
+    assert dp < 0.01 and dk < 0.01
+
+
+def test_actuator_curves_are_physical(half_t4):
+    r = half_t4
+    assert r.volume_change_m3[0] == 0 and r.pressure_Pa[0] == 0 and r.curvature_per_m[0] == 0
+    assert np.all(np.diff(r.volume_change_m3) > 0)
+    assert np.all(r.pressure_Pa[1:] > 0)
+    assert np.all(np.diff(r.curvature_per_m) > 0)  # bends towards the bottom layer, more and more
+    # the pressure-volume curve is concave (softening towards the plateau)
+    slope = np.diff(r.pressure_Pa) / np.diff(r.volume_change_m3)
+    assert np.all(np.diff(slope) < 0)
+    assert np.all(r.newton_iterations[1:] <= 10)
+    assert r.settings["volume_scale_m3"] == V0_M3
+    print(f"\nt = 4 mm coarse: dV {np.round(r.volume_change_m3 / V0_M3, 3)}, P {np.round(r.pressure_Pa / G_PA, 4)}, "
+          f"K {np.round(r.curvature_per_m / KAPPA_REF_PER_M, 4)}")
+
+
+def test_stop_reasons_are_results():
+    r = _run("actuator_t4.0_half_coarse", 5.0, curvature_stop=0.02)
+    assert r.success and r.stop_reason == "curvature_reached"
+    assert r.curvature_per_m[-1] / KAPPA_REF_PER_M >= 0.02
+    r = _run("actuator_t4.0_half_coarse", 5.0, max_steps=1)
+    assert not r.success and r.stop_reason == "max_steps"
+    assert len(r.volume_change_m3) == 2

@@ -1,0 +1,47 @@
+"""The symmetric-indefinite direct solver: PARDISO and the SuperLU fallback agree on
+the bordered saddle-point matrix (zero diagonal blocks included)."""
+
+import numpy as np
+import pytest
+
+from actuator_fe.assembly import MixedProblem
+from actuator_fe.linsolve import SymmetricSolver, pardiso_available
+from actuator_fe.materials import Gent, NeoHookean
+from fe_helpers import cube_patch
+
+
+def _system():
+    tm = cube_patch(n=2)
+    mats = {"ecoflex": Gent(shear_modulus_Pa=1.0, locking_parameter=5.0),
+            "elite": NeoHookean(shear_modulus_Pa=20.0, bulk_modulus_Pa=1e5)}
+    pb = MixedProblem(tm, mats)
+    z = pb.zero_state()
+    z[pb.free] = 0.01 * np.random.default_rng(0).standard_normal(pb.n_free)
+    ev = pb.evaluate(z, -0.9)
+    upper = ev.matrix
+    dense = upper.toarray()
+    return upper, dense + dense.T - np.diag(np.diag(dense)), ev.residual
+
+
+@pytest.mark.parametrize("backend", ["superlu", pytest.param("pardiso", marks=pytest.mark.skipif(
+    not pardiso_available(), reason="pypardiso/MKL not installed"))])
+def test_solves_bordered_system(backend):
+    upper, full, b = _system()
+    solver = SymmetricSolver(backend)
+    solver.factor(upper)
+    x = solver.solve(b)
+    assert np.linalg.norm(full @ x - b) < 1e-9 * np.linalg.norm(b)
+    # factor reuse: a second right-hand side with the same factors
+    x2 = solver.solve(2 * b)
+    assert np.allclose(x2, 2 * x)
+    # refactoring the same pattern (symbolic analysis reused)
+    solver.factor(upper)
+    assert np.allclose(solver.solve(b), x)
+    if backend == "pardiso":
+        pos, neg = solver.inertia()
+        assert pos + neg == full.shape[0] and neg > 0  # indefinite
+
+
+def test_unknown_backend():
+    with pytest.raises(ValueError, match="backend"):
+        SymmetricSolver("umfpack")
