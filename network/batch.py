@@ -14,12 +14,13 @@ import numpy as np
 
 from actuator_fe.interpolation import NEGATIVE_DV_TOLERANCE
 
+from .errors import NetworkInputError
 from .fluid import AIR, T_MAX_S, Fluid
 from .graph import Topology
 from .kernel import (STATUS_MAXSTEPS, STATUS_OK, STATUS_RANGE, STATUS_STEP, HAVE_NUMBA,
                      integrate_batch)
 from .response import Response, Summary, summarize
-from .schedule import PulseSchedule
+from .schedule import PulseSchedule, output_times
 from .tube_laws import PAPER_MINOR_LOSSES, MinorLosses, tube_coefficients
 
 __all__ = ["BatchResponse", "simulate_batch", "summarize", "Summary", "HAVE_NUMBA"]
@@ -110,10 +111,10 @@ def curve_arrays(curves, n_sys: int, n_act: int) -> dict:
                 value = value[..., 0]  # per-point storage of a per-curve constant
             out[key] = np.ascontiguousarray(np.broadcast_to(value, (n_sys, n_act)))
     except ValueError as exc:
-        raise ValueError(f"curves do not match the batch (n_sys={n_sys}, n_act={n_act}): "
+        raise NetworkInputError(f"curves do not match the batch (n_sys={n_sys}, n_act={n_act}): "
                          f"{exc}") from None
     if np.any(out["gh"] <= 0):
-        raise ValueError("curves `grid_step` must be positive.")
+        raise NetworkInputError("curves `grid_step` must be positive.")
     out["nl"] = np.ascontiguousarray(np.clip(np.rint((out["dv_max"] - out["g0"]) / out["gh"]),
                                              1, n_grid - 1).astype(np.int64))
     return out
@@ -121,8 +122,8 @@ def curve_arrays(curves, n_sys: int, n_act: int) -> dict:
 
 def simulate_batch(curves, topology: Topology, *, conductance=None, tube_length_m=None,
                    tube_radius_m=None, tube_law: str = "xi", schedule: PulseSchedule,
-                   t_end: float = 1.0, n_out: int = 1001, T_out=None, rtol: float = 1e-6,
-                   atol: float = 1e-9, range_tol: float = 0.0, max_steps: int = 200_000,
+                   t_end: float = 1.0, n_out: int = 1001, T_out=None, rtol: float = 1e-5,
+                   atol: float = 1e-8, range_tol: float = 0.0, max_steps: int = 200_000,
                    fluid: Fluid = AIR, t_max_s: float = T_MAX_S,
                    losses: MinorLosses = PAPER_MINOR_LOSSES,
                    coefficients=None) -> BatchResponse:
@@ -178,17 +179,17 @@ def simulate_batch(curves, topology: Topology, *, conductance=None, tube_length_
                   curve_shape[0] if len(curve_shape) == 2 else 1]
     n_sys = max(candidates)
     if any(c not in (1, n_sys) for c in candidates):
-        raise ValueError(f"batch sizes disagree: schedule {schedule.n_sys}, tubes "
+        raise NetworkInputError(f"batch sizes disagree: schedule {schedule.n_sys}, tubes "
                          f"{xi0.shape}, curves {curve_shape}.")
     try:
         xi0 = np.ascontiguousarray(np.broadcast_to(xi0, (n_sys, n_tube)), dtype=float)
         beta = np.ascontiguousarray(np.broadcast_to(beta, (n_sys, n_tube)), dtype=float)
     except ValueError:
-        raise ValueError(f"tube arrays must have shape (n_sys, n_tube) = ({n_sys}, {n_tube}), "
+        raise NetworkInputError(f"tube arrays must have shape (n_sys, n_tube) = ({n_sys}, {n_tube}), "
                          f"got {np.shape(xi0)}.") from None
     data = curve_arrays(curves, n_sys, n_act)
     schedule = schedule.broadcast(n_sys)
-    T = _output_times(t_end, n_out, T_out)
+    T = output_times(t_end, n_out, T_out)
     n_T = T.size
     dV = np.empty((n_sys, n_T, n_act))
     P, K = np.empty_like(dV), np.empty_like(dV)
@@ -216,17 +217,3 @@ _MESSAGES = {
     STATUS_STEP: "step size underflow at T = {T:.6g}",
     STATUS_MAXSTEPS: "too many steps (stopped at T = {T:.6g})",
 }
-
-
-def _output_times(t_end, n_out, T_out):
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"`t_end` must be positive, got {t_end!r}.")
-    if T_out is None:
-        if int(n_out) < 2:
-            raise ValueError(f"`n_out` must be >= 2, got {n_out!r}.")
-        return np.linspace(0.0, float(t_end), int(n_out))
-    T = np.ascontiguousarray(T_out, dtype=float)
-    if (T.ndim != 1 or T.size < 2 or T[0] != 0.0 or not np.isclose(T[-1], t_end)
-            or np.any(np.diff(T) <= 0)):
-        raise ValueError("`T_out` must increase from 0 to `t_end`.")
-    return T

@@ -30,7 +30,7 @@ def add_arguments(parser):
                         help="integrator: scipy solve_ivp method (reference) or the compiled "
                              "batched path 'fast' (default LSODA)")
     parser.add_argument("--rtol", type=float, default=None,
-                        help="relative tolerance (default 1e-8 reference, 1e-6 fast)")
+                        help="relative tolerance (default 1e-8 reference, 1e-5 fast); atol = 1e-3 rtol")
     parser.add_argument("--inertia", action="store_true",
                         help="inertial tube law of Eq. S13 (reference methods only)")
     parser.add_argument("--threshold", type=float, default=None,
@@ -59,7 +59,7 @@ def run(args) -> int:
     if inertia and np.any(~np.isfinite(system.tube_radius_m)):
         raise UsageError("the inertial tube law needs `radius_mm` on every tube.")
     if args.rtol is None:
-        args.rtol = 1e-6 if args.method == "fast" else 1e-8
+        args.rtol = 1e-5 if args.method == "fast" else 1e-8
     library = read_library(library_path)
     interp = library.interpolator()
     curves = _curves(interp, system)

@@ -13,10 +13,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .errors import NetworkInputError
 from .fluid import AIR, T_MAX_S, Fluid, inertia_parameter
 from .graph import Topology
 from .response import Response
-from .schedule import PulseSchedule
+from .schedule import PulseSchedule, output_times
 from .tube_laws import PAPER_MINOR_LOSSES, MinorLosses, tube_coefficients
 
 METHODS = ("LSODA", "BDF", "Radau")
@@ -112,9 +113,9 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
     Response
     """
     if method not in METHODS:
-        raise ValueError(f"`method` must be one of {METHODS}, got {method!r}.")
+        raise NetworkInputError(f"`method` must be one of {METHODS}, got {method!r}.")
     if schedule.n_sys != 1:
-        raise ValueError("solve_reference integrates one system: `schedule` must have n_sys = 1.")
+        raise NetworkInputError("solve_reference integrates one system: `schedule` must have n_sys = 1.")
     n_act, n_tube = topology.n_act, topology.n_tube
     if coefficients is not None:  # per-tube laws already reduced to (xi0, beta)
         xi0, beta = (np.asarray(c, float) for c in coefficients)
@@ -125,15 +126,14 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
     xi0 = np.broadcast_to(xi0, (n_tube,)).astype(float)
     beta = np.broadcast_to(beta, (n_tube,)).astype(float)
     if np.shape(curves.dV_max) != (n_act,):
-        raise ValueError(f"curves must have shape (n_act,) = ({n_act},), got {np.shape(curves.dV_max)}.")
+        raise NetworkInputError(f"curves must have shape (n_act,) = ({n_act},), got {np.shape(curves.dV_max)}.")
     eps = None
     if inertia:
         if tube_radius_m is None:
-            raise ValueError("the inertial tube law needs `tube_radius_m` for eps = R^2 rho / (8 mu t_max).")
+            raise NetworkInputError("the inertial tube law needs `tube_radius_m` for eps = R^2 rho / (8 mu t_max).")
         eps = np.broadcast_to(inertia_parameter(np.asarray(tube_radius_m, float), fluid, t_max_s),
                               (n_tube,)).astype(float)
-    from .batch import _output_times
-    T = _output_times(t_end, n_out, T_out)
+    T = output_times(t_end, n_out, T_out)
     laws = _Laws(curves)
     A = topology.incidence                     # (n_act, n_tube)
     src = topology.source_sign                 # (n_tube,)

@@ -12,6 +12,7 @@ import numpy as np
 
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 
+from .errors import NetworkInputError
 from .fluid import AIR, T_MAX_S, Fluid, flow_scale_m3_s, inertia_parameter
 from .tube_laws import LAMINAR_REYNOLDS_LIMIT, reynolds_number
 
@@ -39,9 +40,13 @@ def summarize(T, K, threshold=None) -> Summary:
     """Maximum, time of maximum and time above a threshold of curvature histories.
 
     The discrete maximum is refined by the parabola through it and its two neighbours
-    (vertex kept within the neighbours' interval); a maximum at either end of the grid is
-    not refined. Times above the threshold use linearly interpolated crossing times.
-    Non-finite samples (a system stopped early) are ignored.
+    (vertex kept within the neighbours' interval) where the maximum is smooth: the second
+    divided difference there must be negative and agree within a factor of 3 with those
+    centred on the neighbours. At a kink (the peak of the first actuator is often at the
+    end of the input pulse, where dV/dT jumps) the parabola would overshoot, so the grid
+    point is kept; so it is at either end of the grid. Times above the threshold use
+    linearly interpolated crossing times. Non-finite samples (a system stopped early) are
+    ignored.
 
     Parameters
     ----------
@@ -60,7 +65,7 @@ def summarize(T, K, threshold=None) -> Summary:
     T = np.asarray(T, float)
     K = np.asarray(K, float)
     if T.ndim != 1 or K.ndim < 2 or K.shape[-2] != T.size or T.size < 2:
-        raise ValueError(f"`K` must have shape (..., n_T, n_act) with n_T = len(T) >= 2; "
+        raise NetworkInputError(f"`K` must have shape (..., n_T, n_act) with n_T = len(T) >= 2; "
                          f"got T {T.shape} and K {K.shape}.")
     Kf = np.where(np.isfinite(K), K, -np.inf)
     i = np.argmax(Kf, axis=-2)                           # (..., n_act)
@@ -77,13 +82,33 @@ def summarize(T, K, threshold=None) -> Summary:
         a = (d12 - d01) / (t2 - t0)                      # curvature coefficient (<= 0)
         b = d01 - a * (t0 + t1)
         tv = -b / (2.0 * a)
-        refine = interior & (a < 0) & np.isfinite(tv)
+        refine = interior & (a < 0) & np.isfinite(tv) & _smooth_peak(T, Kf, i, a)
         tv = np.clip(tv, t0, t2)
         kv = k1 + d01 * (tv - t1) + a * (tv - t0) * (tv - t1)
     T_at_max = np.where(refine, tv, t1)
     K_max = np.where(refine, np.maximum(kv, k1), k1)
     time_above = None if threshold is None else _time_above(T, K, threshold)
     return Summary(K_max=K_max, T_at_max=T_at_max, time_above=time_above)
+
+
+def _smooth_peak(T, Kf, i, a):
+    """Whether the second divided differences centred on i - 1 and i + 1 (where they
+    exist) have the sign of ``a`` (half the one at i) and agree with it within 3x."""
+    n = T.size
+    ok = np.ones(i.shape, bool)
+    for shift in (-1, 1):
+        j = i + shift
+        has = (j >= 1) & (j <= n - 2)
+        jj = np.clip(j, 1, n - 2)
+        take = lambda idx: np.take_along_axis(Kf, idx[..., None, :], axis=-2)[..., 0, :]
+        km, kc, kp = take(jj - 1), take(jj), take(jj + 1)
+        tm, tc, tp = T[jj - 1], T[jj], T[jj + 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            half_dd = ((kp - kc) / (tp - tc) - (kc - km) / (tc - tm)) / (tp - tm)
+            ratio = half_dd / a
+        good = np.isfinite(ratio) & (ratio >= 1.0 / 3.0) & (ratio <= 3.0)
+        ok &= ~has | good
+    return ok
 
 
 def _time_above(T, K, threshold):
@@ -147,7 +172,7 @@ class Response:
         n_T = np.shape(self.T)[0]
         for key in ("dV", "P", "K", "Q"):
             if np.ndim(getattr(self, key)) != 2 or np.shape(getattr(self, key))[0] != n_T:
-                raise ValueError(f"Response `{key}` must have shape (n_T, n), n_T = {n_T}.")
+                raise NetworkInputError(f"Response `{key}` must have shape (n_T, n), n_T = {n_T}.")
 
     @property
     def t_s(self):

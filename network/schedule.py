@@ -170,3 +170,19 @@ class PulseSchedule:
             if b > a:
                 out.append((float(a), float(b), float(self.levels[index, k])))
         return out
+
+
+def output_times(t_end: float, n_out: int = 1001, T_out=None) -> np.ndarray:
+    """The output grid of an integration: ``n_out`` uniform times in [0, t_end], or the
+    explicit increasing ``T_out`` (first 0, last t_end); shape (n_T,)."""
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ScheduleError(f"`t_end` must be positive, got {t_end!r}.")
+    if T_out is None:
+        if int(n_out) < 2:
+            raise ScheduleError(f"`n_out` must be >= 2, got {n_out!r}.")
+        return np.linspace(0.0, float(t_end), int(n_out))
+    T = np.ascontiguousarray(T_out, dtype=float)
+    if (T.ndim != 1 or T.size < 2 or T[0] != 0.0 or not np.isclose(T[-1], t_end)
+            or np.any(np.diff(T) <= 0)):
+        raise ScheduleError("`T_out` must increase from 0 to `t_end`.")
+    return T

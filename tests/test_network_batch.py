@@ -118,3 +118,12 @@ def test_summary_ignores_nan_after_a_stop():
     s = summarize(T, K, threshold=0.25)
     assert s.K_max[0] == pytest.approx(0.5) and s.T_at_max[0] == pytest.approx(0.5)
     assert s.time_above[0] == pytest.approx(0.25)
+
+
+def test_summary_does_not_overshoot_at_a_kink():
+    """Flat top ending in a drop (the first actuator at the end of the pulse)."""
+    T = np.linspace(0, 1, 1001)
+    K = np.where(T <= 0.1, 0.69 * (1 - np.exp(-T / 0.01)), 0.69 * np.exp(-(T - 0.1) / 0.02))
+    s = summarize(T, K[:, None])
+    assert s.K_max[0] <= K.max() + 1e-12 and s.K_max[0] == pytest.approx(0.69, abs=1e-4)
+    assert abs(s.T_at_max[0] - 0.1) <= 1e-3
