@@ -64,6 +64,17 @@ class BatchResponse:
     topology: Topology
     t_max_s: float = T_MAX_S
 
+    def __post_init__(self):
+        n_sys, n_T = np.shape(self.dV)[0], np.shape(self.T)[0]
+        for key, width in (("dV", self.topology.n_act), ("P", self.topology.n_act),
+                           ("K", self.topology.n_act), ("Q", self.topology.n_tube)):
+            if np.shape(getattr(self, key)) != (n_sys, n_T, width):
+                raise NetworkInputError(f"BatchResponse `{key}` must have shape "
+                                        f"({n_sys}, {n_T}, {width}).")
+        for key in ("ok", "message", "n_steps", "n_rejected"):
+            if np.shape(getattr(self, key)) != (n_sys,):
+                raise NetworkInputError(f"BatchResponse `{key}` must have shape ({n_sys},).")
+
     @property
     def n_sys(self) -> int:
         return self.dV.shape[0]

@@ -82,7 +82,7 @@ def run(args) -> int:
         print(f"{a['name']}: kappa_max = {a['kappa_max_per_m']:.4g} 1/m "
               f"(K = {a['K_max']:.4g}) at t = {a['t_at_max_s']:.4g} s")
     for t in result["tubes"]:
-        flag = "" if t["laminar"] else "  NOT LAMINAR (Re > 2300)"
+        flag = "" if t["laminar"] else f"  Re > 2300 for {t['time_above_Re_2300_s']:.3g} s"
         print(f"{t['name']}: max Re = {t['max_reynolds']:.4g}, eps*xi = "
               f"{t['eps_xi'] if t['eps_xi'] is None else format(t['eps_xi'], '.3g')}{flag}")
     print(f"wrote {out / 'response.json'}, {csv_path}, {png_path}")
@@ -188,6 +188,7 @@ def _result(system, args, library_path, sha, response, summary, report, xi0, bet
                       "max_flow_mL_per_s": _finite(report["max_flow_m3_s"][e] * 1e6),
                       "max_reynolds": _finite(report["max_reynolds"][e]),
                       "laminar": bool(report["laminar"][e]),
+                      "time_above_Re_2300_s": float(report["time_above_laminar_limit_s"][e]),
                       "eps": _finite(report["eps"][e]), "eps_xi": _finite(report["eps_xi"][e])})
     return {
         "system": str(Path(args.system).resolve()), "name": system.name,

@@ -225,7 +225,9 @@ def tube_report(response: Response, radius_m, xi, *, fluid: Fluid = AIR) -> dict
     -------
     dict
         ``reynolds`` (n_T, n_tube) [-], ``max_flow_m3_s``, ``max_reynolds``, ``laminar``
-        (max Re <= 2300), ``eps`` and ``eps_xi`` (Eq. S13-S14), each shape (n_tube,).
+        (max Re <= 2300; True where Re is unknown), ``time_above_laminar_limit_s``
+        (sampled time with Re > 2300), ``eps`` and ``eps_xi`` (Eq. S13-S14), each shape
+        (n_tube,).
     """
     radius = np.broadcast_to(np.asarray(radius_m, float), (response.Q.shape[1],))
     q = response.q_m3_s
@@ -234,6 +236,9 @@ def tube_report(response: Response, radius_m, xi, *, fluid: Fluid = AIR) -> dict
     finite = np.where(np.isfinite(q), np.abs(q), 0.0)
     max_re = np.nanmax(np.where(np.isfinite(re), re, np.nan), axis=0) if re.size else re
     eps = inertia_parameter(radius, fluid, response.t_max_s)
+    over = np.where(np.isfinite(re), re, 0.0) > LAMINAR_REYNOLDS_LIMIT
+    dt = np.gradient(response.t_s)[:, None]            # sample weights [s]
     return {"reynolds": re, "max_flow_m3_s": finite.max(axis=0), "max_reynolds": max_re,
-            "laminar": max_re <= LAMINAR_REYNOLDS_LIMIT, "eps": eps,
+            "laminar": ~(max_re > LAMINAR_REYNOLDS_LIMIT),
+            "time_above_laminar_limit_s": (over * dt).sum(axis=0), "eps": eps,
             "eps_xi": eps * np.asarray(xi, float)}

@@ -127,3 +127,28 @@ def test_summary_does_not_overshoot_at_a_kink():
     s = summarize(T, K[:, None])
     assert s.K_max[0] <= K.max() + 1e-12 and s.K_max[0] == pytest.approx(0.69, abs=1e-4)
     assert abs(s.T_at_max[0] - 0.1) <= 1e-3
+
+
+def test_python_fallback_of_the_kernel_agrees(interp):
+    """Without numba the same kernel runs as Python: check that path on a small case."""
+    from network import kernel
+    if not kernel.HAVE_NUMBA:
+        pytest.skip("numba absent: the main tests already ran the Python kernel")
+    from network.batch import curve_arrays
+    top = Topology.chain(2)
+    curves = interp.curves(np.array([[3e-3, 2e-3]]))
+    sched = PulseSchedule.rectangular(1.5, 0.1)
+    jit = simulate_batch(curves, top, conductance=[[300.0, 60.0]], schedule=sched, n_out=21,
+                         rtol=1e-4, atol=1e-7)
+    d = curve_arrays(curves, 1, 2)
+    T = np.linspace(0, 1, 21)
+    out = [np.empty((1, 21, 2)) for _ in range(3)] + [np.empty((1, 21, 2)), np.empty((1, 21))]
+    status, t_stop, steps, rej = (np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.int64),
+                                  np.zeros(1, np.int64))
+    kernel.integrate_batch.py_func(d["Pv"], d["Ps"], d["Kv"], d["Ks"], d["g0"], d["gh"], d["nl"],
+                                   -1e-3, d["dv_max"], top.tube_from.astype(np.int64),
+                                   top.tube_to.astype(np.int64), np.array([[300.0, 60.0]]),
+                                   np.zeros((1, 2)), sched.levels.copy(), sched.switch_times.copy(),
+                                   T, 1e-4, 1e-7, 0.0, 100000, *out, status, t_stop, steps, rej)
+    assert status[0] == 0 and steps[0] == jit.n_steps[0]
+    np.testing.assert_allclose(out[2], jit.K, rtol=1e-12, atol=1e-14)

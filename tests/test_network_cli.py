@@ -52,16 +52,19 @@ def test_cli_on_fig3_examples(tmp_path, library, name, capsys):
 
 def test_cli_fig3_trends(tmp_path, library):
     """Qualitative Fig. 3 trends: (c) together, (d) actuator 2 later and less."""
-    summary = {}
+    summary, rise = {}, {}
     for name in ("fig3c", "fig3d"):
         out = tmp_path / name
         assert main(["simulate", str(_with_library(tmp_path, name, library)), "--out", str(out),
                      "--rtol", "1e-6"]) == 0
         summary[name] = json.loads((out / "response.json").read_text())["actuators"]
+        data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+        rise[name] = [data["t_s"][np.argmax(data[f"K_{a}"] >= 0.5 * data[f"K_{a}"].max())]
+                      for a in ("a1", "a2")]                  # time to half the maximum
     c1, c2 = summary["fig3c"]
     d1, d2 = summary["fig3d"]
-    assert abs(c1["t_at_max_s"] - c2["t_at_max_s"]) < 0.2
-    assert d2["t_at_max_s"] > d1["t_at_max_s"] and d2["K_max"] < d1["K_max"]
+    assert abs(c1["K_max"] - c2["K_max"]) < 0.02 and abs(rise["fig3c"][0] - rise["fig3c"][1]) < 0.1
+    assert d2["K_max"] < d1["K_max"] and rise["fig3d"][1] > rise["fig3d"][0] + 0.05
 
 
 def test_cli_fast_method_and_library_option(tmp_path, library):

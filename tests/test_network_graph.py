@@ -59,3 +59,12 @@ def test_pulse_train():
 def test_invalid_schedules(levels, times):
     with pytest.raises(ScheduleError):
         PulseSchedule(levels=levels, switch_times=times)
+
+
+def test_network_never_imports_the_fe_stack():
+    import subprocess
+    import sys
+    code = ("import sys, network.batch, network.reference, network.cli_simulate, network.system, "
+            "network.plot_response; bad = {'gmsh', 'skfem'} & set(sys.modules); "
+            "sys.exit(1 if bad else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
