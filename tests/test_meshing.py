@@ -14,8 +14,6 @@ from actuator_fe.meshing import (COMMITTED_MESHES, PRESETS, enclosed_volume, out
 from actuator_fe.tagged_mesh import MissingRegionError
 
 MM = 1e-3
-needs_gmsh = pytest.mark.skipif(pytest.importorskip("importlib").util.find_spec("gmsh") is None,
-                                reason="gmsh not installed")
 
 
 def _facet_points(tagged, name):
