@@ -241,6 +241,15 @@ def geometry_config() -> dict[str, Any]:
             "model": "half model (symmetry plane y = 0), volume change of the full actuator"}
 
 
+def library_settings(**overrides):
+    """The solver settings of a library build: the solver's defaults, with volumes
+    normalised by the library's v0 (so every thickness steps through the same dV)."""
+    from .constants import V0_M3
+    from .solver import InflationSettings
+
+    return InflationSettings(**{"volume_scale_m3": V0_M3, **overrides})
+
+
 def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     """The configuration of an FE build (fingerprinted; stored as provenance).
 
@@ -262,7 +271,7 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     presets = getattr(meshing, "PRESETS", None) or getattr(meshing, "MESH_PRESETS", {})
     if preset not in presets:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
-    settings = InflationSettings() if settings is None else settings
+    settings = library_settings() if settings is None else settings
     mesh = {k: v for k, v in _jsonable(presets[preset]).items() if k != "description"}
     return {"kind": "fe", "preset": preset, "mesh": mesh,
             "solver": _jsonable(settings),
@@ -316,6 +325,32 @@ def _usable(curve: RawCurve) -> str:
     return ""
 
 
+def _curve_from_result(task: ThicknessTask, mesh, result, t0: float, t_mesh: float) -> RawCurve:
+    """The `RawCurve` of an `InflationResult` (SI), with the run's meta."""
+    dv = np.asarray(result.volume_change_m3, dtype=float)
+    p = np.asarray(result.pressure_Pa, dtype=float)
+    k = np.asarray(result.curvature_per_m, dtype=float)
+    conv = np.asarray(result.converged, dtype=bool)
+    if dv.size == 0 or dv[0] != 0.0:  # the library wants the undeformed state first
+        dv, p, k, conv = np.r_[0.0, dv], np.r_[0.0, p], np.r_[0.0, k], np.r_[True, conv]
+    mesh_meta = {key: value for key, value in dict(getattr(mesh, "meta", {}) or {}).items()
+                 if key in ("n_nodes", "n_elements", "n_elements_ecoflex", "n_elements_elite",
+                            "size_m", "preset", "sizes", "n_tets")}
+    meta = {"n_dofs": int(getattr(result, "n_dofs", 0) or 0),
+            "n_points": int(dv.size),
+            "newton_iterations": int(np.sum(np.asarray(result.newton_iterations))),
+            "solver_success": bool(getattr(result, "success", False)),
+            "solver_message": str(getattr(result, "message", "")),
+            "solver_timings": _jsonable(dict(getattr(result, "timings", {}) or {})),
+            "solver_wall_time_s": round(float(getattr(result, "wall_time_s", float("nan"))), 3),
+            "mesh_time_s": round(t_mesh, 3),
+            "mesh": _jsonable(mesh_meta),
+            "n_nodes": int(mesh.mesh.p.shape[1]), "n_elements": int(mesh.mesh.t.shape[1]),
+            **_run_meta(task, t0)}
+    return RawCurve(thickness_m=task.thickness_m, volume_change_m3=dv, pressure_Pa=p,
+                    curvature_per_m=k, converged=conv, stop_reason=str(result.stop_reason), meta=meta)
+
+
 def fe_task(task: ThicknessTask) -> TaskOutcome:
     """Mesh and inflate one thickness with the FE solver (runs in a worker).
 
@@ -337,26 +372,11 @@ def fe_task(task: ThicknessTask) -> TaskOutcome:
     except Exception as exc:  # a failure of this thickness, not of the build
         return TaskOutcome(thickness_m=task.thickness_m, curve=None,
                            error=f"{type(exc).__name__}: {exc}")
-    dv = np.asarray(result.volume_change_m3, dtype=float)
-    p = np.asarray(result.pressure_Pa, dtype=float)
-    k = np.asarray(result.curvature_per_m, dtype=float)
-    conv = np.asarray(result.converged, dtype=bool)
-    if dv.size == 0 or dv[0] != 0.0:  # the library wants the undeformed state first
-        dv, p, k, conv = np.r_[0.0, dv], np.r_[0.0, p], np.r_[0.0, k], np.r_[True, conv]
-    mesh_meta = {key: value for key, value in dict(getattr(mesh, "meta", {}) or {}).items()
-                 if key in ("n_nodes", "n_elements", "n_elements_ecoflex", "n_elements_elite",
-                            "size_m", "preset", "sizes", "n_tets")}
-    meta = {"n_dofs": int(getattr(result, "n_dofs", 0) or 0),
-            "n_points": int(dv.size),
-            "newton_iterations": int(np.sum(getattr(result, "newton_iterations", 0) or 0)),
-            "solver_success": bool(getattr(result, "success", False)),
-            "solver_wall_time_s": round(float(getattr(result, "wall_time_s", float("nan"))), 3),
-            "mesh_time_s": round(t_mesh, 3),
-            "mesh": _jsonable(mesh_meta),
-            "n_nodes": int(mesh.mesh.p.shape[1]), "n_elements": int(mesh.mesh.t.shape[1]),
-            **_run_meta(task, t0)}
-    curve = RawCurve(thickness_m=task.thickness_m, volume_change_m3=dv, pressure_Pa=p,
-                     curvature_per_m=k, converged=conv, stop_reason=str(result.stop_reason), meta=meta)
+    try:
+        curve = _curve_from_result(task, mesh, result, t0, t_mesh)
+    except Exception as exc:  # a result the library cannot take is a failure of this thickness
+        return TaskOutcome(thickness_m=task.thickness_m, curve=None,
+                           error=f"unusable solver result: {type(exc).__name__}: {exc}")
     return TaskOutcome(thickness_m=task.thickness_m, curve=curve, error=_usable(curve))
 
 
@@ -612,6 +632,7 @@ def run_build(plan: BuildPlan, *, workers: int = 2, threads: int | None = None, 
 def summary_table(report: BuildReport) -> str:
     """Per-thickness wall time and memory, and the build totals, as text."""
     from .constants import V0_M3
+    from .features import curve_plateau
 
     lines = [f"{'t [mm]':>8} {'points':>6} {'dV_max':>7} {'p_plat [kPa]':>12} {'wall [s]':>8} "
              f"{'RSS [MiB]':>9}  stop reason"]
@@ -622,7 +643,7 @@ def summary_table(report: BuildReport) -> str:
         dv, _, _ = o.curve.valid_points()
         m = o.curve.meta
         wall = "kept" if o.from_part else f"{m.get('wall_time_s', float('nan')):.1f}"
-        plat = o.curve.plateau_pressure_Pa() / 1e3
+        plat = curve_plateau(o.curve).pressure_Pa / 1e3
         lines.append(f"{o.thickness_m * 1e3:8.4f} {o.curve.volume_change_m3.size:6d} "
                      f"{(dv[-1] / V0_M3 if dv.size else float('nan')):7.4f} {plat:12.3f} {wall:>8} "
                      f"{m.get('peak_rss_MiB', float('nan')):9.0f}  {o.curve.stop_reason}")

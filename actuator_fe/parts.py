@@ -33,7 +33,8 @@ from .library import RawCurve
 PART_FORMAT_VERSION = 1
 #: Keys of a curve's ``meta`` that are measurements of the run, not of the physics
 #: (two builds of the same library differ in these only).
-TIMING_META_KEYS = frozenset({"wall_time_s", "peak_rss_MiB", "host", "pid", "worker", "threads"})
+TIMING_META_KEYS = frozenset({"wall_time_s", "peak_rss_MiB", "host", "pid", "worker", "threads",
+                              "solver_wall_time_s", "solver_timings", "mesh_time_s"})
 
 _IGNORE_ALL = "# Part files of library builds (actuator_fe.parts); not for version control.\n*\n"
 

@@ -117,9 +117,11 @@ def plot_ranges(lib: ActuatorLibrary, *, axes=None):
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
     t_mm = lib.thickness_m * 1e3
-    plateau = np.array([c.plateau_pressure_Pa() for c in lib.raw]) / 1e3
+    from .features import curve_plateau
+
+    plateau = np.array([curve_plateau(c).pressure_Pa for c in lib.raw]) / 1e3
     axes[0].plot(t_mm, plateau, "o-")
-    axes[0].set(xlabel="t [mm]", ylabel="plateau pressure [kPa]", title="first pressure maximum")
+    axes[0].set(xlabel="t [mm]", ylabel="plateau pressure [kPa]", title="plateau (first maximum, or dp/dv < 5 % of initial)")
     reasons = [c.stop_reason or "?" for c in lib.raw]
     for reason, marker in zip(sorted(set(reasons)), "osD^v<>"):
         sel = np.array([r == reason for r in reasons])

@@ -15,6 +15,7 @@ import pytest
 
 from actuator_fe import build as B
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
+from actuator_fe.features import curve_plateau
 from actuator_fe.library import RawCurve, read_library, synthetic_curves
 from actuator_fe.loo import holdout_errors, leave_one_out, subset_indices, subset_study
 from actuator_fe.parts import (PartFileError, find_part, fingerprint, part_name, read_part,
@@ -322,6 +323,8 @@ def _fe_ready():
 
 
 COARSE = [1.5e-3, 2.75e-3, 4.0e-3]
+#: Volume range of the CI build: enough to pass every thickness's plateau onset.
+CI_MAX_DV = 4.0
 
 
 @pytest.fixture(scope="module")
@@ -333,12 +336,13 @@ def coarse_build(tmp_path_factory, local_cluster):
         pytest.skip(reason)
     root = tmp_path_factory.mktemp("coarse")
     lines = []
+    settings = B.library_settings(max_volume_change=CI_MAX_DV)
     dask_plan = B.plan_build(out=root / "dask.h5", thicknesses_m=COARSE[::2], preset="coarse",
-                             parts_dir=root / "parts")
+                             parts_dir=root / "parts", settings=settings)
     dask_report = B.run_build(dask_plan, scheduler=local_cluster.scheduler_address, progress=False,
                               log=lines.append)
     plan = B.plan_build(out=root / "lib" / "actuators.h5", thicknesses_m=COARSE, preset="coarse",
-                        parts_dir=root / "parts", command="pytest coarse build")
+                        parts_dir=root / "parts", command="pytest coarse build", settings=settings)
     report = B.run_build(plan, workers=1, threads=1, progress=False, log=lines.append)
     return dask_report, report, lines
 
@@ -360,7 +364,7 @@ def test_coarse_fe_build_through_dask_then_local(coarse_build):
 
 
 def _plateaus(lib):
-    return np.array([c.plateau_pressure_Pa() for c in lib.raw])
+    return np.array([curve_plateau(c).pressure_Pa for c in lib.raw])
 
 
 def _K_at(lib, dV):
@@ -390,3 +394,24 @@ def test_tasks_start_in_refinement_order(n):
     if n == 22:  # after 5 tasks the largest gap is at most a quarter of the range (+1)
         first = sorted(order[:5])
         assert max(np.diff(first)) <= 6
+
+
+# ----------------------------------------------------------------- plateau ----
+def test_plateau_is_the_first_local_maximum_when_there_is_one():
+    from actuator_fe.features import plateau_pressure
+    dv = np.linspace(0, 3, 301)
+    p = dv * np.exp(-dv) + 0.02 * dv ** 2  # a maximum between dv = 1 and 2, then a dip
+    pl = plateau_pressure(dv, p)
+    i = np.argmax(p[:200])
+    assert pl.kind == "local maximum" and pl.pressure_Pa == p[i] and pl.volume_change_m3 == dv[i]
+
+
+def test_plateau_of_a_monotone_curve_is_the_slope_onset():
+    """p = tanh(dv): dp/dv = sech^2(dv) falls to 5 % at dv = acosh(sqrt(20))."""
+    from actuator_fe.features import plateau_pressure
+    dv = np.linspace(0, 4, 4001)
+    pl = plateau_pressure(dv, np.tanh(dv))
+    x = np.arccosh(np.sqrt(20.0))
+    assert pl.kind.startswith("slope below 5") and pl.volume_change_m3 == pytest.approx(x, abs=2e-3)
+    assert pl.pressure_Pa == pytest.approx(np.tanh(x), abs=1e-4)
+    assert np.isnan(plateau_pressure(dv[:500], np.tanh(dv[:500])).pressure_Pa)

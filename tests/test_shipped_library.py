@@ -5,6 +5,7 @@ simulated with the network on it. Skipped, with the reason, when it is absent.""
 import numpy as np
 import pytest
 
+from actuator_fe.features import curve_plateau
 from actuator_fe.library import default_library_path, read_library
 from actuator_fe.loo import leave_one_out
 
@@ -37,7 +38,7 @@ def test_small_and_covers_the_design_range(lib):
 
 
 def test_plateau_pressure_increases_with_thickness(lib):
-    plateau = np.array([c.plateau_pressure_Pa() for c in lib.raw])
+    plateau = np.array([curve_plateau(c).pressure_Pa for c in lib.raw])
     assert np.all(np.isfinite(plateau)) and np.all(np.diff(plateau) > 0)
 
 
@@ -52,3 +53,36 @@ def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its neighbours within 2 % of its range."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
+
+
+@pytest.fixture(scope="module")
+def fig3():
+    from actuator_fe.library_report import fig3_results
+
+    return fig3_results(SHIPPED)
+
+
+def _kmax(res):
+    return [a["kappa_max_per_m"] for a in res["actuators"]]
+
+
+def _tmax(res):
+    return [a["t_at_max_s"] for a in res["actuators"]]
+
+
+def test_fig3_cases_run_inside_the_library(fig3):
+    for name, res in fig3.items():
+        assert res["rc"] == 0, (name, res["message"])
+        assert len(res["actuators"]) == 2
+
+
+def test_fig3c_both_bend_together(fig3):
+    k1, k2 = _kmax(fig3["fig3c"])
+    t1, t2 = _tmax(fig3["fig3c"])
+    assert k2 == pytest.approx(k1, rel=0.05) and abs(t2 - t1) < 1.0
+
+
+def test_fig3d_actuator_2_bends_later_and_less(fig3):
+    (k1, k2), (t1, t2) = _kmax(fig3["fig3d"]), _tmax(fig3["fig3d"])
+    assert k2 < k1 and t2 > t1
+    assert k1 > _kmax(fig3["fig3c"])[0]  # actuator 1 bends more than in case (c)
