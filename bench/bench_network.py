@@ -247,13 +247,23 @@ def main(argv=None):
     tights = [solve_reference(interp.curves(THICKNESS_M), top, conductance=xi[i],
                               schedule=sched.system(i), method="LSODA", rtol=1e-10, atol=1e-13)
               for i in range(m)]
-    print(f"\n{'fast rtol':>10s} {'solves/s':>10s} {'mean steps':>11s} {'max |dK|':>10s}")
+    print(f"\n{'fast rtol':>10s} {'solves/s':>10s} {'mean steps':>11s} {'max |dK|':>10s} "
+          f"{'|dK_max|':>10s} {'|dT_max|':>10s}")
     for rt in (1e-4, 1e-5, 1e-6, 1e-7):
         t0 = time.perf_counter()
         b = simulate_batch(curves, top, conductance=xi, schedule=sched, rtol=rt, atol=rt * 1e-3)
         dt = time.perf_counter() - t0
-        errs = [np.max(np.abs(b.K[i] - tights[i].K)) for i in range(m) if tights[i].ok and b.ok[i]]
-        print(f"{rt:10.0e} {n / dt:10.1f} {b.n_steps.mean():11.0f} {max(errs):10.2e}")
+        both = [i for i in range(m) if tights[i].ok and b.ok[i]]
+        errs = [np.max(np.abs(b.K[i] - tights[i].K)) for i in both]
+        fs = b.summary()
+        d_kmax = max(np.max(np.abs(fs.K_max[i] - tights[i].summary().K_max)) for i in both)
+        d_tmax = max(np.max(np.abs(fs.T_at_max[i] - tights[i].summary().T_at_max)) for i in both)
+        print(f"{rt:10.0e} {n / dt:10.1f} {b.n_steps.mean():11.0f} {max(errs):10.2e} "
+              f"{d_kmax:10.2e} {d_tmax:10.2e}")
+    print("|dK_max|, |dT_max|: summary (refined max and its time) of fast vs tight reference. A large\n"
+          "|dT_max| beside a tiny |dK_max| is an ill-posed argmax, not an integration error: the\n"
+          "curvature is flat to ~1e-9 over a stretch of time (an actuator at equilibrium with the\n"
+          "input during the pulse), so 1e-9 differences move its argmax along the flat top.")
     tmp.cleanup()
 
 
