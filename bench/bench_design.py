@@ -34,11 +34,15 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--library")
-    ap.add_argument("--targets", nargs="+", default=["fig5a", "fig5e"])
+    ap.add_argument("--targets", nargs="*", default=["fig5a", "fig5e"])
     ap.add_argument("--maps", nargs="+", default=None, help="xi maps to run (default: the target's)")
     ap.add_argument("--seeds", nargs="+", type=int, default=None, help="default: the target's seed")
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--max-generations", type=int, default=None)
+    ap.add_argument("--restarts", type=int, default=None)
+    ap.add_argument("--recovery", type=int, default=0, metavar="N",
+                    help="also N recovery runs: a random feasible design of fig5a's four actuators "
+                         "is simulated, its peaks become the target, and the designer must find it")
     args = ap.parse_args(argv)
 
     tmp = None
@@ -71,6 +75,8 @@ def main(argv=None) -> int:
                     changes["population"] = args.population
                 if args.max_generations:
                     changes["max_generations"] = args.max_generations
+                if args.restarts is not None:
+                    changes["restarts"] = args.restarts
                 problem = build_problem(base.replace(**changes), interp)
                 t0 = time.perf_counter()
                 d = solve(problem, settings_for(problem))
@@ -93,9 +99,52 @@ def main(argv=None) -> int:
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
                   f"(CPU {np.mean([r[4].converged_cpu_s for r in sel]):.1f} s), "
                   f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
+    if args.recovery:
+        _recovery(interp, args)
     if tmp is not None:
         tmp.cleanup()
     return 0
+
+
+def _recovery(interp, args):
+    """Random reachable targets: can the designer get every d_i <= 0.05 when it is possible?"""
+    from design.evaluate import build_problem, evaluate
+    from design.solve import analyse, settings_for, solve
+    from design.targets import ResponseTarget, load_target
+
+    base = load_target("fig5a")
+    if args.population:
+        base = base.replace(population=args.population)
+    if args.restarts is not None:
+        base = base.replace(restarts=args.restarts)
+    problem = build_problem(base, interp)
+    rng = np.random.default_rng(2024)
+    print("\nrecovery runs (random feasible designs of fig5a's actuators; Z_true = its own Z):")
+    print(f"{'run':>3s} {'Z_true':>8s} {'Z_found':>8s} {'gens':>5s} {'cpu_s':>6s}  d_i (found)")
+    done = 0
+    while done < args.recovery:
+        # Draw where responses tend to be feasible: the slowest 30 % of the log-xi range
+        # and the lowest 12 % of the pressure range; keep designs where every actuator
+        # moves (K > 0.05) and peaks inside the horizon.
+        U = rng.uniform(size=(400, problem.space.n_var)) * np.r_[np.full(4, 0.3), 0.12, 1.0]
+        ev = evaluate(problem, U)
+        t = ev.terms[0]
+        good = (ev.feasible & np.all(t.K_max > 0.05, axis=1) & np.all(t.T_at_max > 0.02, axis=1)
+                & np.all(t.T_at_max < 0.95, axis=1))
+        for j in np.nonzero(good)[0]:
+            if done >= args.recovery:
+                break
+            x = U[j]
+            truth = analyse(problem, x).evaluation.terms[0]
+            target = base.replace(name="recovery", seed=base.seed + done,
+                                  responses=(ResponseTarget(K_max=truth.K_max[0], T_max=truth.T_at_max[0]),))
+            p2 = build_problem(target, interp)
+            Z_true = analyse(p2, x).evaluation.Z[0]
+            d = solve(p2, settings_for(p2))
+            print(f"{done + 1:3d} {Z_true:8.4f} {d.evaluation.Z[0]:8.4f} {d.optimisation.generations:5d} "
+                  f"{d.optimisation.cpu_s:6.1f}  " + " ".join(f"{v:.3f}" for v in d.evaluation.terms[0].d[0]),
+                  flush=True)
+            done += 1
 
 
 if __name__ == "__main__":

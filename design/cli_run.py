@@ -27,6 +27,7 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=int, help="override the target's seed")
     parser.add_argument("--population", type=int, help="override the population size (default 50)")
     parser.add_argument("--max-generations", type=int, help="override the generation limit")
+    parser.add_argument("--restarts", type=int, help="fresh CMA-ES starts after an early stop (same budget)")
     parser.add_argument("--xi-map", choices=("log", "linear"), help="map of xi (or tube length) onto [0, 1]")
     parser.add_argument("--mode", choices=("paper", "physical"),
                         help="paper: optimise constant xi; physical: optimise tube lengths (minor-loss law)")
@@ -53,7 +54,8 @@ def load_problem(args):
     target = load_target(args.target)
     changes = {}
     for key, attr in (("seed", "seed"), ("population", "population"),
-                      ("max_generations", "max_generations"), ("xi_map", "xi_map"), ("mode", "mode")):
+                      ("max_generations", "max_generations"), ("restarts", "restarts"),
+                      ("xi_map", "xi_map"), ("mode", "mode")):
         v = getattr(args, attr, None)
         if v is not None:
             changes[key] = v

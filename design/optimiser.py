@@ -55,6 +55,10 @@ class OptimiserSettings:
     tol_x : float
         Stop when every coordinate's standard deviation (sigma sqrt(diag C), unit cube)
         is below this: the distribution has collapsed onto a point.
+    restarts : int
+        After a run stops before ``max_generations``, start again from a new uniform x0
+        (same random stream) this many times, within the same generation budget; the
+        best point of all runs is the result. 0 is the paper's single run.
     converged_tol : float
         A run counts as converged at the first generation whose best-so-far Z is within
         ``max(converged_tol, converged_tol * Z_final)`` of the final best.
@@ -70,11 +74,13 @@ class OptimiserSettings:
     tol_Z: float = 1e-4
     patience: int = 25
     tol_x: float = 1e-3
+    restarts: int = 0
     converged_tol: float = 1e-2
     log_dir: Path | None = None
 
     def __post_init__(self):
-        for key, lo in (("population", 2), ("max_generations", 1), ("max_resamples", 0), ("patience", 1)):
+        for key, lo in (("population", 2), ("max_generations", 1), ("max_resamples", 0), ("patience", 1),
+                        ("restarts", 0)):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"OptimiserSettings `{key}` must be an integer >= {lo}, got {v!r}")
@@ -106,6 +112,8 @@ class History:
         Points redrawn for leaving the cube, and points finally clipped.
     wall_s : ndarray, shape (n_gen,)
         Elapsed wall time at the end of each generation [s].
+    run : ndarray, shape (n_gen,) int
+        Which run (0 = first, then restarts) each generation belongs to.
     cpu_s : ndarray, shape (n_gen,)
         Elapsed CPU time of this process at the end of each generation [s] (on a shared
         machine the honest measure of the work done).
@@ -122,6 +130,7 @@ class History:
     clipped: np.ndarray
     wall_s: np.ndarray
     cpu_s: np.ndarray
+    run: np.ndarray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -234,59 +243,69 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
         opts.update({"verb_filenameprefix": str(log) + "/", "verb_log": 1, "verbose": -1})
     else:
         opts.update({"verb_log": 0})
-    state = np.random.get_state()
-    es = cma.CMAEvolutionStrategy(x0, settings.sigma0, opts)
-    np.random.set_state(state)
-
     rec = {k: [] for k in ("best_Z", "median_Z", "best_so_far", "sigma", "mean", "std",
-                           "best_x", "resampled", "clipped", "wall_s", "cpu_s")}
+                           "best_x", "resampled", "clipped", "wall_s", "cpu_s", "run")}
     best_x, best_Z = x0.copy(), np.inf
-    last_improvement_gen, ref_Z = 0, np.inf
-    evaluations, stop_reason = 0, "max_generations"
+    evaluations, reasons = 0, []
     t0, c0 = time.perf_counter(), time.process_time()
     gen = 0
-    while True:
-        gen += 1
-        X, n_res, n_clip = sample_in_bounds(lambda k: es.ask(k), settings.population,
-                                            settings.max_resamples)
-        Z = np.asarray(fun(X), dtype=float)
-        if Z.shape != (settings.population,) or not np.all(np.isfinite(Z)):
-            raise ValueError("the objective must return finite values, one per candidate")
-        evaluations += Z.size
-        es.tell(list(X), Z.tolist())
-        if settings.log_dir is not None:
-            es.logger.add()  # pycma's data files (outcmaes*.dat) in log_dir
-        i = int(np.argmin(Z))
-        if Z[i] < best_Z:
-            best_Z, best_x = float(Z[i]), X[i].copy()
-        if best_Z < ref_Z - settings.tol_Z:
-            ref_Z, last_improvement_gen = best_Z, gen
-        rec["best_Z"].append(float(Z[i]))
-        rec["median_Z"].append(float(np.median(Z)))
-        rec["best_so_far"].append(best_Z)
-        rec["sigma"].append(float(es.sigma))
-        rec["mean"].append(np.array(es.mean, dtype=float))
-        rec["std"].append(np.array(es.stds, dtype=float))  # sigma * sqrt(diag C)
-        rec["best_x"].append(X[i].copy())
-        rec["resampled"].append(n_res)
-        rec["clipped"].append(n_clip)
-        rec["wall_s"].append(time.perf_counter() - t0)
-        rec["cpu_s"].append(time.process_time() - c0)
-        if progress is not None:
-            progress(gen, best_Z, float(es.sigma))
+    for run in range(settings.restarts + 1):
+        if run > 0:
+            x0 = rng.uniform(0.0, 1.0, size=n_var)  # a fresh start from the same stream
+            if settings.log_dir is not None:
+                opts["verb_filenameprefix"] = str(Path(settings.log_dir) / f"restart_{run}") + "/"
+        state = np.random.get_state()
+        es = cma.CMAEvolutionStrategy(x0, settings.sigma0, opts)
+        np.random.set_state(state)
+        last_improvement_gen, ref_Z, run_best = gen, np.inf, np.inf
+        while True:
+            gen += 1
+            X, n_res, n_clip = sample_in_bounds(lambda k: es.ask(k), settings.population,
+                                                settings.max_resamples)
+            Z = np.asarray(fun(X), dtype=float)
+            if Z.shape != (settings.population,) or not np.all(np.isfinite(Z)):
+                raise ValueError("the objective must return finite values, one per candidate")
+            evaluations += Z.size
+            es.tell(list(X), Z.tolist())
+            if settings.log_dir is not None:
+                es.logger.add()  # pycma's data files (outcmaes*.dat) in log_dir
+            i = int(np.argmin(Z))
+            if Z[i] < best_Z:
+                best_Z, best_x = float(Z[i]), X[i].copy()
+            run_best = min(run_best, float(Z[i]))
+            if run_best < ref_Z - settings.tol_Z:
+                ref_Z, last_improvement_gen = run_best, gen
+            rec["best_Z"].append(float(Z[i]))
+            rec["median_Z"].append(float(np.median(Z)))
+            rec["best_so_far"].append(best_Z)
+            rec["sigma"].append(float(es.sigma))
+            rec["mean"].append(np.array(es.mean, dtype=float))
+            rec["std"].append(np.array(es.stds, dtype=float))  # sigma * sqrt(diag C)
+            rec["best_x"].append(X[i].copy())
+            rec["resampled"].append(n_res)
+            rec["clipped"].append(n_clip)
+            rec["wall_s"].append(time.perf_counter() - t0)
+            rec["cpu_s"].append(time.process_time() - c0)
+            rec["run"].append(run)
+            if progress is not None:
+                progress(gen, best_Z, float(es.sigma))
+            if gen >= settings.max_generations:
+                reason = "max_generations"
+                break
+            if np.all(rec["std"][-1] < settings.tol_x):
+                reason = f"all standard deviations < {settings.tol_x:g}"
+                break
+            if gen - last_improvement_gen >= settings.patience:
+                reason = f"no improvement > {settings.tol_Z:g} in {settings.patience} generations"
+                break
+            stop = es.stop()
+            if stop:
+                reason = ", ".join(f"{k}={v}" for k, v in stop.items())
+                break
+        reasons.append(reason)
         if gen >= settings.max_generations:
-            stop_reason = "max_generations"
             break
-        if np.all(rec["std"][-1] < settings.tol_x):
-            stop_reason = f"all standard deviations < {settings.tol_x:g}"
-            break
-        if gen - last_improvement_gen >= settings.patience:
-            stop_reason = f"no improvement > {settings.tol_Z:g} in {settings.patience} generations"
-            break
-        stop = es.stop()
-        if stop:
-            stop_reason = ", ".join(f"{k}={v}" for k, v in stop.items())
-            break
+    stop_reason = "; ".join(f"run {k + 1}: {r}" for k, r in enumerate(reasons)) if len(reasons) > 1 else reasons[0]
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     hist = History(**{k: np.asarray(v) for k, v in rec.items()})
     tol = max(settings.converged_tol, settings.converged_tol * best_Z)

@@ -180,13 +180,14 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "converged_generation": o.converged_generation, "converged_wall_time_s": o.converged_wall_s,
             "converged_cpu_time_s": o.converged_cpu_s,
             "stop_reason": o.stop_reason, "population": tgt.population, "sigma0": tgt.sigma0,
+            "restarts": tgt.restarts, "runs": int(h.run.max()) + 1,
             "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
             "x_unit": design.x.tolist(), "labels": p.space.labels,
         }
         rec.update({"generations": o.generations, "evaluations": o.evaluations, "seed": o.seed,
                     "wall_time_s": o.wall_s})
         rec["history"] = {"best_Z": h.best_Z, "median_Z": h.median_Z, "best_so_far": h.best_so_far,
-                          "sigma": h.sigma, "mean": h.mean, "std": h.std}
+                          "sigma": h.sigma, "mean": h.mean, "std": h.std, "run": h.run}
     rec["library"] = {"path": str(library_path), "sha256": library_sha256}
     return rec
 

@@ -14,6 +14,7 @@ search settings. One response per file, or two for the multi-objective problem::
     population = 50
     max_generations = 200
     sigma0 = 0.4
+    restarts = 2              # fresh CMA-ES starts after an early stop, same budget
     mode = "paper"            # or "physical": the variables are tube lengths
     tube_law = "minor-loss"   # physical law ("minor-loss" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
@@ -55,12 +56,17 @@ MODES = ("paper", "physical")
 PHYSICAL_LAWS = ("minor-loss", "poiseuille")
 #: Default stop: at most this many generations.
 DEFAULT_MAX_GENERATIONS = 200
+#: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
+#: on the synthetic library one run of two random-design recoveries stopped in a local
+#: optimum (Z 1.22 against 0.20 reachable) and fig6's alpha = 1 ended at Z1 = 3.02 where
+#: alpha = 0.7 reached 1.54; with 2 restarts both recoveries got every d_i <= 0.004.
+DEFAULT_RESTARTS = 2
 #: Largest target curvature accepted before the library is consulted [1].
 K_TARGET_LIMIT = 5.0
 DEFAULT_ALPHAS = tuple(np.round(np.linspace(0.0, 1.0, 11), 10))
 
 _TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max",
-             "responses", "alpha", "seed", "population", "max_generations", "sigma0",
+             "responses", "alpha", "seed", "population", "max_generations", "sigma0", "restarts",
              "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology"}
 _RESPONSE_KEYS = {"name", "K_max", "T_max"}
 _BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
@@ -126,6 +132,9 @@ class Target:
     seed : int
     population : int
     max_generations : int
+        Generation budget of the run (all restarts together).
+    restarts : int
+        New starts after a run stops early (see `design.optimiser.OptimiserSettings`).
     sigma0 : float
         Initial CMA-ES step size in the unit cube.
     mode : {'paper', 'physical'}
@@ -151,6 +160,7 @@ class Target:
     seed: int = 1
     population: int = 50
     max_generations: int = DEFAULT_MAX_GENERATIONS
+    restarts: int = DEFAULT_RESTARTS
     sigma0: float = 0.4
     mode: str = "paper"
     tube_law: str = "minor-loss"
@@ -184,7 +194,8 @@ class Target:
             raise TargetError("alpha is only for two responses ([[responses]] twice)")
         for key, lo, ok in (("seed", 0, isinstance(self.seed, int)),
                             ("population", 4, isinstance(self.population, int)),
-                            ("max_generations", 1, isinstance(self.max_generations, int))):
+                            ("max_generations", 1, isinstance(self.max_generations, int)),
+                            ("restarts", 0, isinstance(self.restarts, int))):
             if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
                 raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
         if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 <= 1):
@@ -338,7 +349,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
     else:
         raise TargetError("missing thickness_mm (or thickness = \"free\")")
     kwargs = {}
-    for key in ("seed", "population", "max_generations", "sigma0", "mode", "tube_law", "xi_map"):
+    for key in ("seed", "population", "max_generations", "restarts", "sigma0", "mode", "tube_law", "xi_map"):
         if key in data:
             kwargs[key] = data[key]
     if "tube_radius_mm" in data:
