@@ -24,6 +24,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 PAPER_ITERATIONS = {"fig5a": 80, "fig5e": 60}
+#: The paper's published designs (main text): tube lengths [cm], p_input [kPa], t_input [s].
+PAPER_DESIGNS = {"fig5a": ([78.6, 10.0, 43.7, 122.4], 102.7, 3.4),
+                 "fig5e": ([3.5, 3.0, 14.8, 43.0], 23.3, 5.8)}
 
 
 def main(argv=None) -> int:
@@ -99,11 +102,36 @@ def main(argv=None) -> int:
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
                   f"(CPU {np.mean([r[4].converged_cpu_s for r in sel]):.1f} s), "
                   f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
+    _paper_designs(interp, args.targets)
     if args.recovery:
         _recovery(interp, args)
     if tmp is not None:
         tmp.cleanup()
     return 0
+
+
+def _paper_designs(interp, names):
+    """Z of the paper's own designs on this library (lengths with the minor-loss law)."""
+    from actuator_fe.constants import G_PA
+    from design.evaluate import build_problem
+    from design.solve import analyse
+    from design.targets import load_target
+    from network.fluid import T_MAX_S
+
+    rows = [n for n in names if n in PAPER_DESIGNS]
+    if not rows:
+        return
+    print("\nthe paper's published designs simulated on this library (minor-loss law):")
+    for name in rows:
+        L_cm, p_kPa, t_s = PAPER_DESIGNS[name]
+        problem = build_problem(load_target(name).replace(mode="physical"), interp)
+        x = problem.space.to_unit({"length_cm": [L_cm], "P_input": [[p_kPa * 1e3 / G_PA]],
+                                   "T_input": [[t_s / T_MAX_S]]})[0]
+        d = analyse(problem, x)
+        ev = d.evaluation
+        msg = "" if ev.feasible[0] else f"  ({ev.messages[0]})"
+        print(f"  {name}: L = {L_cm} cm, {p_kPa} kPa for {t_s} s: Z = {ev.Z[0]:.4f}, d_i = "
+              + " ".join(f"{v:.3f}" for v in ev.terms[0].d[0]) + msg)
 
 
 def _recovery(interp, args):
