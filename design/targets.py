@@ -354,8 +354,12 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
             kwargs[key] = data[key]
     if "tube_radius_mm" in data:
         v = data["tube_radius_mm"]
-        kwargs["tube_radius_mm"] = np.atleast_1d(_numbers(data, "tube_radius_mm") if isinstance(v, list)
-                                                 else np.asarray(v if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan, dtype=float))
+        if isinstance(v, list):
+            kwargs["tube_radius_mm"] = _numbers(data, "tube_radius_mm")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            kwargs["tube_radius_mm"] = np.array([float(v)])
+        else:
+            raise TargetError(f"tube_radius_mm must be a number or a list of numbers, got {v!r}")
     if "bounds" in data:
         if not isinstance(data["bounds"], dict):
             raise TargetError("bounds must be a table ([bounds])")
