@@ -158,10 +158,12 @@ def _print_summary(rec, out):
               f"L = {t['length_cm']:.3g} cm, R = {t['radius_mm']:.4g} mm")
     if "p_input_kPa" in rec:
         print(f"  input: {rec['p_input_kPa']:.4g} kPa for {rec['t_input_s']:.4g} s")
-    ph = rec.get("physical_check")
-    if ph:
-        print(f"  physical check ({ph['tube_law']}): "
-              + (f"Z = {ph['Z']:.5f}" if ph.get("possible") else ph["message"]))
+    for key, what in (("physical_check", "lengths at peak flow"),
+                      ("physical_check_mean_flow", "lengths at mean flow")):
+        ph = rec.get(key)
+        if ph:
+            print(f"  physical check ({ph['tube_law']}, {what}): "
+                  + (f"Z = {ph['Z']:.5f}" if ph.get("possible") else ph["message"]))
     print(f"wrote {out}/design.json")
 
 

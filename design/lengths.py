@@ -19,7 +19,7 @@ from network.fluid import flow_scale_m3_s
 from network.tube_laws import (PAPER_MINOR_LOSSES, effective_conductance, length_for_xi,
                                  tube_coefficients)
 
-__all__ = ["flow_scale_m3_s", "length_from_xi", "peak_flow_m3_s", "xi_at_flow"]
+__all__ = ["flow_scale_m3_s", "length_from_xi", "mean_flow_m3_s", "peak_flow_m3_s", "xi_at_flow"]
 
 
 def peak_flow_m3_s(Q) -> np.ndarray:
@@ -80,3 +80,29 @@ def xi_at_flow(length_m, radius_m, flow_m3_s, *, law: str = "minor-loss") -> np.
     """
     xi0, beta = tube_coefficients(law, length_m=length_m, radius_m=radius_m)
     return effective_conductance(np.abs(np.asarray(flow_m3_s, float)) / flow_scale_m3_s(), xi0, beta)
+
+
+def mean_flow_m3_s(Q, fraction: float = 0.01) -> np.ndarray:
+    """Mean |q| of each tube over the times it carries flow (|q| > fraction * peak).
+
+    An alternative flow for the length recovery (reported next to SPEC.md's peak-flow
+    rule): the peak of the tube from the source is the surge at the pulse's start, which
+    the tube sees only for an instant.
+
+    Parameters
+    ----------
+    Q : ndarray, shape (n_sys, n_T, n_tube)
+        Normalised tube flows on a uniform time grid [1].
+    fraction : float
+        Share of the peak below which a time does not count.
+
+    Returns
+    -------
+    ndarray, shape (n_sys, n_tube)
+        Mean dimensional flow [m^3/s] (0 for a tube that never carries flow).
+    """
+    A = np.where(np.isfinite(np.asarray(Q, float)), np.abs(np.asarray(Q, float)), 0.0)
+    peak = A.max(axis=1, keepdims=True)
+    on = (A > fraction * peak) & (peak > 0)
+    n = on.sum(axis=1)
+    return np.where(n > 0, (A * on).sum(axis=1) / np.maximum(n, 1), 0.0) * flow_scale_m3_s()

@@ -19,7 +19,9 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
   ``length_cm`` (paper mode: recovered at the peak flow), ``radius_mm``,
   ``peak_flow_mL_s``, ``peak_reynolds``;
 - ``physical_check`` (paper mode): the recovered lengths re-simulated with the minor-loss
-  law: ``Z``, ``actuators``, ``xi_at_peak_flow``, or ``possible = false`` and why;
+  law: ``length_cm``, ``Z``, ``actuators``, ``xi_at_peak_flow``, or ``possible = false``
+  and why; ``physical_check_mean_flow``: the same with the lengths recovered at each
+  tube's mean flow instead of its peak (a comparison, not SPEC.md's rule);
 - ``generations``, ``evaluations``, ``seed``, ``wall_time_s`` and ``optimiser`` (stop
   reason, convergence generation, CPU time, resampled/clipped counts, unit-cube optimum);
   ``history`` (per generation best/median Z, sigma, mean and std in the unit cube);
@@ -158,19 +160,22 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             r = response_record(design, ev, k, design.response)
             r.update(pulses[k])
             rec["responses"].append(r)
-    if design.physical is not None:
-        ph = design.physical
-        rec["physical_check"] = {"tube_law": ph.tube_law, "possible": ph.possible, "message": ph.message}
+    for key, ph in (("physical_check", design.physical),
+                    ("physical_check_mean_flow", design.physical_mean_flow)):
+        if ph is None:
+            continue
+        entry = {"tube_law": ph.tube_law, "flow_rule": ph.flow_rule, "possible": ph.possible,
+                 "message": ph.message, "length_cm": (np.asarray(ph.length_m) * 100).tolist()}
         if ph.possible:
-            rec["physical_check"]["Z"] = float(ph.evaluation.Z[0])
-            rec["physical_check"]["xi_at_peak_flow"] = _lengths.xi_at_flow(
-                L, radius, ph.evaluation.peak_flow_m3_s[0], law=ph.tube_law).tolist()
+            entry["Z"] = float(ph.evaluation.Z[0])
+            entry["xi_at_peak_flow"] = _lengths.xi_at_flow(
+                ph.length_m, radius, ph.evaluation.peak_flow_m3_s[0], law=ph.tube_law).tolist()
             rs = [response_record(design, ph.evaluation, k, ph.response) for k in range(p.n_resp)]
             if p.n_resp == 1:
-                rec["physical_check"].update({"actuators": rs[0]["actuators"],
-                                              "simulation_ok": rs[0]["simulation_ok"]})
+                entry.update({"actuators": rs[0]["actuators"], "simulation_ok": rs[0]["simulation_ok"]})
             else:
-                rec["physical_check"]["responses"] = rs
+                entry["responses"] = rs
+        rec[key] = entry
     o = design.optimisation
     if o is not None:
         h = o.history

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from design import lengths as _lengths
 from design.evaluate import REPORT_N_OUT, Candidates, Evaluation, Problem, decode, evaluate, score, simulate
 from design.optimiser import OptimisationResult, OptimiserSettings, minimise
 
@@ -29,6 +30,11 @@ class PhysicalCheck:
     message : str
     evaluation : Evaluation or None
     response : BatchResponse or None
+    flow_rule : str
+        The flow at which the lengths were recovered: 'peak' (SPEC.md) or 'mean'
+        (`design.lengths.mean_flow_m3_s`).
+    length_m : ndarray, shape (n_tube,) or None
+        The lengths simulated [m].
     """
 
     tube_law: str
@@ -36,6 +42,8 @@ class PhysicalCheck:
     message: str
     evaluation: Evaluation | None = None
     response: object = None
+    flow_rule: str = "peak"
+    length_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,7 +65,9 @@ class Design:
         The fine-grid simulation, one system per response.
     optimisation : OptimisationResult or None
     physical : PhysicalCheck or None
-        Paper mode only.
+        Paper mode only: lengths recovered at each tube's peak flow (SPEC.md).
+    physical_mean_flow : PhysicalCheck or None
+        Paper mode only: the same with lengths recovered at the mean flow, for comparison.
     """
 
     problem: Problem
@@ -68,6 +78,7 @@ class Design:
     response: object
     optimisation: OptimisationResult | None
     physical: PhysicalCheck | None
+    physical_mean_flow: PhysicalCheck | None = None
 
 
 def settings_for(problem: Problem, *, log_dir=None) -> OptimiserSettings:
@@ -101,20 +112,28 @@ def analyse(problem: Problem, x, *, weights=None, optimisation=None) -> Design:
     response = simulate(problem, cand, n_out=REPORT_N_OUT)
     ev = score(problem, cand, response, weights=weights)
     w = np.full(problem.n_resp, 1.0 / problem.n_resp) if weights is None else np.asarray(weights, float)
-    physical = None
+    physical = physical_mean = None
     if problem.mode == "paper":
         law = problem.target.tube_law
-        L = ev.length_m
-        if not np.all(L > 0):
-            i = int(np.argmin(L[0]))
-            physical = PhysicalCheck(tube_law=law, possible=False,
-                                     message=f"tube {i + 1}: recovered length {L[0, i] * 100:.3g} cm <= 0; "
-                                             "the minor losses alone exceed its resistance")
-        else:
-            r_phys = simulate(problem, cand, tube_law=law, length_m=L, n_out=REPORT_N_OUT)
-            ev_phys = score(problem, cand, r_phys, weights=weights, check_lengths=False)
-            physical = PhysicalCheck(tube_law=law, possible=True,
-                                     message="ok" if ev_phys.feasible[0] else ev_phys.messages[0],
-                                     evaluation=ev_phys, response=r_phys)
+        physical = _physical_check(problem, cand, ev.length_m, law, "peak", weights)
+        n = problem.n_resp
+        q_mean = _lengths.mean_flow_m3_s(np.asarray(response.Q)).reshape(n, 1, -1).max(axis=0)
+        L_mean = _lengths.length_from_xi(cand.xi, cand.radius_m, q_mean, law=law)
+        physical_mean = _physical_check(problem, cand, L_mean, law, "mean", weights)
     return Design(problem=problem, x=x[0], candidate=cand, weights=w, evaluation=ev,
-                  response=response, optimisation=optimisation, physical=physical)
+                  response=response, optimisation=optimisation, physical=physical,
+                  physical_mean_flow=physical_mean)
+
+
+def _physical_check(problem, cand, L, law, rule, weights) -> PhysicalCheck:
+    """Simulate recovered lengths L, shape (1, n_tube), with the physical law."""
+    if not np.all(L > 0):
+        i = int(np.argmin(L[0]))
+        return PhysicalCheck(tube_law=law, possible=False, flow_rule=rule, length_m=L[0],
+                             message=f"tube {i + 1}: recovered length {L[0, i] * 100:.3g} cm <= 0; "
+                                     "the minor losses alone exceed its resistance")
+    r_phys = simulate(problem, cand, tube_law=law, length_m=L, n_out=REPORT_N_OUT)
+    ev_phys = score(problem, cand, r_phys, weights=weights, check_lengths=False)
+    return PhysicalCheck(tube_law=law, possible=True, flow_rule=rule, length_m=L[0],
+                         message="ok" if ev_phys.feasible[0] else ev_phys.messages[0],
+                         evaluation=ev_phys, response=r_phys)
