@@ -283,7 +283,7 @@ class MeshPreset:
     Parameters
     ----------
     size_m : float
-        Background size, also the size in the Elite layer and in the end walls.
+        Background size, i.e. the size in the Elite layer.
     top_layer_size_m : float
         Size in the Ecoflex top layer z in [2t + h, 3t + h] (the skin that stretches
         most), capped at ``thickness / top_layer_elements``.
@@ -312,17 +312,22 @@ class MeshPreset:
 
 
 def preset_family(size_m: float, top_layer_elements: float, description: str = "") -> MeshPreset:
-    """One member of the refinement family of the presets: every size scales with
-    ``size_m`` (top layer and chamber region 0.75, channels 0.4 of it)."""
+    """A preset whose sizes all scale with ``size_m`` (top layer and chamber region
+    0.75 of it, channels 0.4), the top layer capped at ``t / top_layer_elements``."""
     return MeshPreset(size_m=size_m, top_layer_size_m=0.75 * size_m, top_layer_elements=top_layer_elements,
                       chamber_region_size_m=0.75 * size_m, channel_size_m=0.4 * size_m,
                       description=description)
 
 
-#: The named presets; sizes chosen by the mesh-convergence study (docs/fe-convergence.md).
+#: The named presets, chosen by the mesh-convergence study of docs/fe-convergence.md:
+#: the pressure at fixed volume is most sensitive to the top layer (then to the
+#: chamber region), hardly to the Elite layer or the channels, so ``library`` refines
+#: the top layer to t / 1.5 and the chamber walls to 2.5 mm on a 4 mm background.
 PRESETS: dict[str, MeshPreset] = {
-    "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks"),
-    "library": preset_family(4.0e-3, 1.0, "the shipped library"),
+    "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
+    "library": MeshPreset(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
+                          chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3,
+                          description="the shipped library"),
     "fine": preset_family(3.0e-3, 1.5, "mesh-convergence studies"),
     "finer": preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
 }
