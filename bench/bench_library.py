@@ -52,6 +52,8 @@ def main(argv=None) -> int:
     ap.add_argument("--count", type=int, default=4, help="thicknesses evenly spaced over [1.5, 4] mm")
     ap.add_argument("--thickness", type=float, nargs="+", metavar="T_MM")
     ap.add_argument("--layouts", nargs="+", default=["1x2", "2x1"], help="WORKERSxTHREADS layouts to time")
+    ap.add_argument("--max-dv", type=float, default=None,
+                    help="stop each inflation at this dV = dv/v0 (default: the library setting)")
     ap.add_argument("--library", help="only summarise an existing library file")
     args = ap.parse_args(argv)
     if args.library:
@@ -65,8 +67,10 @@ def main(argv=None) -> int:
     for text in args.layouts:
         workers, threads = _layout(text)
         with tempfile.TemporaryDirectory(prefix="bench-library-") as tmp:
+            settings = (B.library_settings(max_volume_change=args.max_dv) if args.max_dv
+                        else B.library_settings())
             plan = B.plan_build(out=Path(tmp) / "lib.h5", thicknesses_m=ts, preset=args.preset,
-                                command="bench/bench_library.py")
+                                settings=settings, command="bench/bench_library.py")
             t0 = time.perf_counter()
             report = B.run_build(plan, workers=workers, threads=threads, progress=True)
             wall = time.perf_counter() - t0

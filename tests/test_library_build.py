@@ -415,3 +415,46 @@ def test_plateau_of_a_monotone_curve_is_the_slope_onset():
     assert pl.kind.startswith("slope below 5") and pl.volume_change_m3 == pytest.approx(x, abs=2e-3)
     assert pl.pressure_Pa == pytest.approx(np.tanh(x), abs=1e-4)
     assert np.isnan(plateau_pressure(dv[:500], np.tanh(dv[:500])).pressure_Pa)
+
+
+GENTLE_SYSTEM = """
+name = "ci-gentle"
+[input]
+pressure_kPa = 5.0
+duration_s = 2.5
+[model]
+tube_law = "minor-loss"
+t_max_s = 25.0
+[[actuator]]
+name = "thick"
+thickness_mm = 4.0
+[[actuator]]
+name = "thin"
+thickness_mm = 1.5
+[[tube]]
+from = "source"
+to = "thick"
+length_cm = 10.0
+radius_mm = 0.381
+[[tube]]
+from = "thick"
+to = "thin"
+length_cm = 10.0
+radius_mm = 0.381
+"""
+
+
+def test_network_simulates_on_the_coarse_fe_library(coarse_build, tmp_path):
+    """End to end: the network reads the freshly built FE library. 5 kPa stays below
+    every plateau, so the response stays inside the CI build's volume range."""
+    import json
+
+    system = tmp_path / "gentle.toml"
+    system.write_text(GENTLE_SYSTEM)
+    r = subprocess.run([sys.executable, "-m", "network", "simulate", str(system), "--out", str(tmp_path / "o"),
+                        "--library", str(coarse_build[1].path)], capture_output=True, text=True, cwd=REPO,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    resp = json.loads((tmp_path / "o" / "response.json").read_text())
+    thick, thin = resp["actuators"]
+    assert resp["ok"] and thick["K_max"] > 0 and thin["K_max"] > thick["K_max"]
