@@ -43,6 +43,9 @@ class SymmetricSolver:
     reuse_analysis : bool
         Keep PARDISO's symbolic analysis (ordering) across factorisations of matrices
         with the same pattern.
+    refine_steps : int
+        Iterative refinement steps of every solve, with the residual of the full
+        symmetric matrix (the bordered matrix mixes scales of 1e-9 to 1e6).
 
     Attributes
     ----------
@@ -54,7 +57,7 @@ class SymmetricSolver:
         Number of factorisations and solves.
     """
 
-    def __init__(self, backend: str = "auto", reuse_analysis: bool = True):
+    def __init__(self, backend: str = "auto", reuse_analysis: bool = True, refine_steps: int = 0):
         if backend not in ("auto", "pardiso", "superlu"):
             raise ValueError(f"SymmetricSolver: `backend` must be 'auto', 'pardiso' or 'superlu', got {backend!r}")
         if backend == "auto":
@@ -64,6 +67,8 @@ class SymmetricSolver:
                               "(pip install pypardiso)")
         self.backend = backend
         self.reuse_analysis = reuse_analysis
+        self.refine_steps = int(refine_steps)
+        self._upper = None
         self.factor_time_s = 0.0
         self.solve_time_s = 0.0
         self.n_factor = 0
@@ -94,6 +99,7 @@ class SymmetricSolver:
     def factor(self, upper: sp.csr_matrix) -> None:
         """Factor the symmetric matrix whose upper triangle (with full diagonal) is ``upper``."""
         t0 = time.perf_counter()
+        self._upper = upper
         if self.backend == "pardiso":
             A = upper if upper.has_sorted_indices else upper.sorted_indices()
             self._matrix = A
@@ -114,8 +120,27 @@ class SymmetricSolver:
         self.factor_time_s += time.perf_counter() - t0
         self.n_factor += 1
 
+    def _solve_once(self, rhs):
+        if self.backend == "pardiso":
+            b = np.asfortranarray(rhs.reshape(rhs.shape[0], -1), dtype=float)
+            return self._pardiso_call(33, self._matrix, b).reshape(rhs.shape)
+        return self._lu.solve(rhs)
+
+    def _matvec(self, x):
+        U = self._upper
+        return U @ x + U.T @ x - U.diagonal().reshape((-1,) + (1,) * (x.ndim - 1)) * x
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve with the current factors; ``rhs`` shape (n,) or (n, k)."""
+        t0 = time.perf_counter()
+        x = self._solve_once(rhs)
+        for _ in range(self.refine_steps):
+            x = x + self._solve_once(rhs - self._matvec(x))
+        self.solve_time_s += time.perf_counter() - t0
+        self.n_solve += 1
+        return x
+
+    def _unused_solve(self, rhs: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         if self.backend == "pardiso":
             b = np.asfortranarray(rhs.reshape(rhs.shape[0], -1), dtype=float)

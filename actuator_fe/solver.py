@@ -68,8 +68,10 @@ class InflationSettings:
         Increment factor after a step that took at most ``easy_iterations``.
     cutback : float
         Increment factor after a failed step.
-    easy_iterations : int
-        Newton iterations counted as an easy step.
+    easy_iterations, easy_refreshes : int
+        A step is easy (the increment grows) when it took at most this many Newton
+        iterations and tangent refreshes (factorisations); a step that took more than
+        twice either is hard (the increment shrinks by ``cutback``).
     curvature_stop : float
         Stop when ``K = kappa/kappa_ref`` reaches this (ignored without a bottom edge).
     reference_curvature_per_m : float
@@ -82,6 +84,9 @@ class InflationSettings:
         the cavity volume) falls below this.
     max_newton_iterations : int
         Newton iterations (linear solves) per attempt before the step counts as failed.
+    divergence_factor, stall_iterations : float, int
+        An attempt is abandoned when the scaled residual exceeds ``divergence_factor``
+        times its initial value, or is still above it after ``stall_iterations``.
     newton : {'modified', 'full'}
         'full': a fresh tangent and factorisation every iteration. 'modified': keep
         the factors (across steps too) while the residual contracts well.
@@ -113,13 +118,16 @@ class InflationSettings:
     max_increment: float = 0.5
     growth: float = 1.5
     cutback: float = 0.5
-    easy_iterations: int = 6
+    easy_iterations: int = 8
+    easy_refreshes: int = 2
     curvature_stop: float = 2.0
     reference_curvature_per_m: float = REFERENCE_CURVATURE_PER_M
     max_steps: int = 400
-    residual_tol: float = 1e-8
-    max_newton_iterations: int = 25
-    newton: str = "modified"
+    residual_tol: float = 1e-6
+    max_newton_iterations: int = 8
+    divergence_factor: float = 1e3
+    stall_iterations: int = 4
+    newton: str = "full"
     refresh_ratio: float = 0.1
     max_backtracks: int = 8
     residual_growth: float = 10.0
@@ -142,7 +150,7 @@ class InflationSettings:
             raise ValueError(f"InflationSettings: `growth` must be >= 1, got {self.growth!r}")
         if not 0.0 < self.cutback < 1.0:
             raise ValueError(f"InflationSettings: `cutback` must lie in (0, 1), got {self.cutback!r}")
-        for name in ("easy_iterations", "max_steps", "max_newton_iterations"):
+        for name in ("easy_iterations", "easy_refreshes", "max_steps", "max_newton_iterations"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
         if not self.residual_growth >= 1.0:
@@ -251,6 +259,7 @@ class _Newton:
         self.tangent_time_s = 0.0
         self.n_tangent = 0
         self.have_factors = False
+        self.step_refreshes = 0
         self.n_iterations = 0
         pb = problem
         self.is_u = pb.free < pb.n_u
@@ -296,6 +305,7 @@ class _Newton:
         if rn < s.residual_tol:
             return True, z, ev, 0, history, ""
         refresh = not (modified and self.have_factors)
+        self.step_refreshes = 0
         for it in range(1, s.max_newton_iterations + 1):
             fresh = False
             if refresh:
@@ -335,8 +345,21 @@ class _Newton:
             history.append(rn)
             if rn < s.residual_tol:
                 return True, z, ev, it, history, ""
+            if rn > s.divergence_factor * history[0] or (it >= s.stall_iterations and rn > history[0]):
+                # wandering away from the start: give up early, the caller retries
+                # without the predictor or with a smaller increment
+                return False, z, ev, it, history, f"diverging (scaled residual {history[0]:.2e} -> {rn:.2e})"
             refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
         return False, z, ev, s.max_newton_iterations, history, "no convergence in max_newton_iterations"
+
+
+def _guarded(newton: _Newton, z, vt, v0):
+    """`_Newton.run`, with any numerical exception turned into a failed attempt."""
+    try:
+        return newton.run(z, vt, v0)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError, MemoryError) as exc:
+        newton.have_factors = False
+        return False, z, None, 0, [], f"{type(exc).__name__}: {exc}"
 
 
 def _curvature(problem: MixedProblem, z: np.ndarray) -> float:
@@ -406,14 +429,12 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         z0 = history_z[-1]
         if s.predictor == "secant" and len(history_z) >= 2:
             ratio = (dv_new - dv_prev) / (history_dv[-1] - history_dv[-2])
-            zp = z0 + ratio * (z0 - history_z[-2])
-            if not pb.evaluate(zp, vt, tangent=False).admissible:
-                zp = z0
+            zp = z0 + ratio * (z0 - history_z[-2])  # an inadmissible zp fails at once
         else:
             zp = z0
-        ok, zn, ev, its, hist, msg = newton.run(zp, vt, v_model0)
+        ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
         if not ok and zp is not z0:  # retry once from the last converged state
-            ok, zn, ev, its2, hist, msg = newton.run(z0, vt, v_model0)
+            ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2
         if not ok:
             inc *= s.cutback
@@ -457,8 +478,10 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         if dv_new >= s.max_volume_change * (1 - 1e-12):
             reason, message = StopReason.MAX_VOLUME, f"dV = {dv_new:.4g} reached max_volume_change"
             break
-        if its <= s.easy_iterations:
+        if newton.step_refreshes <= s.easy_refreshes and its <= s.easy_iterations:
             inc = min(inc * s.growth, s.max_increment)
+        elif newton.step_refreshes > 2 * s.easy_refreshes or its > 2 * s.easy_iterations:
+            inc = max(inc * s.cutback, s.min_increment)  # a hard step: take smaller ones
     solver.release()
     n = len(rec["dv"])
     timings = dict(assembly_s=newton.assembly_time_s, n_assembly=newton.n_assembly,

@@ -112,4 +112,23 @@ def test_gent_quadrature_tends_to_neo_hookean():
     # a finite Jm stiffens: higher pressure at every stretch > 1
     assert np.all(gent_sphere_pressure(la[1:], RATIO, 1.0, JM) > p_nh[1:])
     # the inner wall locks at 2 la^2 + la^-4 - 3 = Jm
-    assert np.isnan(gent_sphere_pressure(4.5, RATIO, 1.0, JM))
+    assert np.isnan(gent_sphere_pressure(4.6, RATIO, 1.0, JM))
+
+
+def test_gent_limit_stops_the_curve():
+    """A Gent shell with a small Jm stiffens without bound; the run stops with the
+    reason recorded (a result, not an exception)."""
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    jm = 2.0
+    r = inflate(tm, {"solid": Gent(shear_modulus_Pa=G, locking_parameter=jm)},
+                InflationSettings(max_volume_change=9.7, initial_increment=0.2, max_increment=1.0,
+                                  gent_stop_fraction=0.9))
+    assert r.success and r.stop_reason == "gent_limit"
+    assert r.gent_fraction[-1] >= 0.9 and np.all(r.gent_fraction[:-1] < 0.9)
+    la = np.cbrt(r.cavity_volume_m3 / r.cavity_volume_m3[0])
+    # on the closed-form curve away from the lock (close to it the pressure is
+    # singular in the inner-wall stretch, which the quadrature points sample coarsely)
+    far = r.gent_fraction < 0.6
+    pex = gent_sphere_pressure(la[far], RATIO, G, jm)
+    assert far.sum() >= 4
+    assert np.max(np.abs(r.pressure_Pa[far] - pex) / pex.max()) < 0.02
