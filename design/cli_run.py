@@ -119,7 +119,8 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
         h = rec["history"]
         plots.save_convergence(out / "convergence.png", h, p.space.labels,
                                values_of=lambda U: np.concatenate(
-                                   [v for v in p.space.from_unit(U).values()], axis=1))
+                                   [v for v in p.space.from_unit(U).values()], axis=1),
+                               design_x=design.x)
         files["convergence_png"] = "convergence.png"
     rec["files"] = {**rec.get("files", {}), **files}
     write_json(out / "design.json", rec)

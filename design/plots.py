@@ -71,7 +71,7 @@ def save_response(path, design_panels):
     return Path(path)
 
 
-def save_convergence(path, history, labels, values_of=None):
+def save_convergence(path, history, labels, values_of=None, design_x=None):
     """Best and median Z per generation, and every parameter's mean +- std (Fig. 5b, S15).
 
     Parameters
@@ -81,8 +81,10 @@ def save_convergence(path, history, labels, values_of=None):
         (n_gen, n_var) in the unit cube.
     labels : list of str, length n_var
     values_of : callable, optional
-        Unit coordinates (n, n_var) -> physical values (n, n_var) for the axis labels'
-        companion text (the final value).
+        Unit coordinates (n, n_var) -> physical values (n, n_var), for the titles.
+    design_x : ndarray, shape (n_var,), optional
+        The design (unit cube); its physical values go into the titles. Restarts
+        (``history['run']``) are marked by dotted vertical lines.
     """
     plt = _plt()
     best = np.asarray(history["best_Z"], float)
@@ -101,14 +103,22 @@ def save_convergence(path, history, labels, values_of=None):
     ax.semilogy(g, so_far, "-", lw=1.5, color="k", label="best so far")
     ax.set_xlabel("generation")
     ax.set_ylabel("Z")
+    ax.set_title("dotted: CMA-ES restarts; titles below: the design's values", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    final = values_of(mean[-1:])[0] if values_of is not None else None
+    point = mean[-1] if design_x is None else np.asarray(design_x, float)
+    final = values_of(point[None])[0] if values_of is not None else None
+    run = np.asarray(history.get("run", np.zeros(g.size, int)))
+    starts = g[1:][np.diff(run) != 0] if run.size == g.size else []
+    for s0 in starts:
+        ax.axvline(s0, color="0.5", ls=":", lw=1)
     for j in range(n_var):
         a = fig.add_subplot(rows, cols, cols + j + 1)
         a.plot(g, mean[:, j], color="C2", lw=1.2)
         a.fill_between(g, mean[:, j] - std[:, j], mean[:, j] + std[:, j], color="C2", alpha=0.25)
         a.set_ylim(-0.05, 1.05)
+        for s0 in starts:
+            a.axvline(s0, color="0.5", ls=":", lw=0.8)
         a.set_title(labels[j] + (f" -> {final[j]:.4g}" if final is not None else ""), fontsize=9)
         a.set_xlabel("generation", fontsize=8)
         a.tick_params(labelsize=7)
