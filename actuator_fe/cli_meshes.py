@@ -17,10 +17,12 @@ HELP = "build gmsh meshes: the committed test meshes (default) or actuators for 
 
 
 def add_arguments(parser) -> None:
+    from actuator_fe.meshing import PRESETS
+
     parser.add_argument("--out", type=Path, required=True, help="output folder for the .msh/.json files")
     parser.add_argument("--thickness", type=float, nargs="+", metavar="MM",
                         help="top-layer thicknesses [mm] in [1.5, 4.0]; default: the committed set")
-    parser.add_argument("--preset", default="coarse", help="mesh preset for --thickness (default: coarse)")
+    parser.add_argument("--preset", default="coarse", help=f"mesh preset for --thickness: {', '.join(PRESETS)} (default: coarse)")
     parser.add_argument("--full", action="store_true", help="full model instead of the half model y >= 0")
 
 

@@ -506,7 +506,9 @@ class MeshSpec:
 
 
 def _actuator_spec(t_mm: float, half: bool, preset: str) -> MeshSpec:
-    name = f"actuator_t{t_mm:.1f}_{'half' if half else 'full'}_{preset}"
+    t_text = f"{t_mm:.3f}".rstrip("0")  # 4.0 -> "4.0", 2.95 -> "2.95"
+    t_text += "0" if t_text.endswith(".") else ""
+    name = f"actuator_t{t_text}_{'half' if half else 'full'}_{preset}"
     return MeshSpec(name=name, kind="actuator",
                     params={"thickness_m": t_mm * _MM, "preset": preset, "half": half})
 

@@ -6,7 +6,8 @@ are interpolated (monotone cubic, between converged points no more than
 ``MAX_INCREMENT`` apart) at the volume changes ``DV_POINTS`` and compared with the
 finest mesh. The ``library`` preset must be within 2 % of the finest in both.
 
-Slow (about an hour on two cores): ``make test-slow``. Run as a script to print the
+Slow (hours on two cores: the `finer` mesh at t = 4 mm has about 150k unknowns):
+``make test-slow``. Run as a script to print the
 table of docs/fe-convergence.md::
 
     python tests/test_actuator_convergence.py [--out results.json]
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 
 THICKNESSES_MM = (1.5, 4.0)
-CONVERGENCE_PRESETS = ("coarse", "library", "fine")
+CONVERGENCE_PRESETS = ("coarse", "library", "fine", "finer")
 #: Normalised volume changes dV = dv / v0 (v0 = 4078.125 mm^3) where curves are compared.
 DV_POINTS = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 DV_MAX = 10.0
@@ -52,10 +53,12 @@ def inflate_preset(t_mm: float, preset: str) -> dict:
             "curvature_per_m": np.asarray(r.curvature_per_m).tolist()}
 
 
-def at_points(run: dict, key: str, points=DV_POINTS) -> np.ndarray:
-    """A curve interpolated at the volume changes ``points`` (NaN beyond its end)."""
+def at_points(run: dict, key: str, points=None) -> np.ndarray:
+    """A curve interpolated at the volume changes ``points`` (default ``DV_POINTS``;
+    NaN beyond the curve's end)."""
     from scipy.interpolate import PchipInterpolator
 
+    points = DV_POINTS if points is None else points
     dv, y = np.asarray(run["dV"]), np.asarray(run[key])
     out = np.full(len(points), np.nan)
     inside = np.asarray(points) <= dv[-1] + 1e-12
@@ -64,7 +67,8 @@ def at_points(run: dict, key: str, points=DV_POINTS) -> np.ndarray:
 
 
 def relative_changes(runs: list[dict]) -> dict[str, dict[str, np.ndarray]]:
-    """Per preset: (value - finest) / finest at ``DV_POINTS`` for pressure and curvature."""
+    """Per preset: (value - finest) / finest at ``DV_POINTS`` for pressure and curvature
+    (NaN where a curve does not reach the point)."""
     finest = runs[-1]
     out = {}
     for run in runs:
@@ -88,7 +92,7 @@ def markdown_table(runs_by_t: dict[float, list[dict]]) -> str:
                 for v, d in zip(vals, rel[run["preset"]][key]):
                     if np.isnan(v):
                         cells.append("-")
-                    elif run is runs[-1]:
+                    elif run is runs[-1] or np.isnan(d):
                         cells.append(f"{v * scale:.4g}")
                     else:
                         cells.append(f"{v * scale:.4g} ({100 * d:+.2f} %)")
