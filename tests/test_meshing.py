@@ -236,3 +236,12 @@ def test_committed_full_model_is_the_mirror_of_the_half_model():
         assert len(full.boundary(name)) == 2 * len(half.boundary(name))
     for name in ("ecoflex", "elite"):
         assert len(full.subdomain(name)) == 2 * len(half.subdomain(name))
+
+
+@pytest.mark.parametrize("name", ["actuator_t4.0_half_coarse", "actuator_t4.0_full_coarse",
+                                  "shell_octant_ratio1.5_level1"])
+def test_committed_tetrahedra_are_positively_oriented(name):
+    m = load_committed_mesh(name).mesh
+    x = m.p[:, m.t]
+    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    assert np.all(np.einsum("in,in->n", a, np.cross(b, c, axis=0)) > 0)
