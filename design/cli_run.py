@@ -192,6 +192,13 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
                         "generations": r["optimiser"]["generations"],
                         "evaluations": r["optimiser"]["evaluations"], "seed": r["optimiser"]["seed"],
                         "wall_time_s": r["optimiser"]["wall_time_s"]})
+    # Every alpha's weighted objective at every design of the sweep (no simulation): a
+    # run stuck in a local optimum shows up as a design beaten by a neighbour's.
+    feas = np.array([e["feasible"] for e in entries])
+    for k, e in enumerate(entries):
+        w = np.where(feas, e["alpha"] * sw.Z1 + (1 - e["alpha"]) * sw.Z2, np.inf)
+        j = int(np.argmin(w))
+        e["best_design_of_sweep"] = {"alpha_index": j, "alpha": float(sw.alpha[j]), "Z": float(w[j])}
     c = sw.compromise
     plots.save_pareto(out / "pareto.png", sw.Z1, sw.Z2, sw.alpha, sw.pareto, c)
     extra = {"multi_objective": {"alpha_sweep": entries, "compromise_index": c,
@@ -206,7 +213,10 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"{rec['name']}: no alpha found a feasible design (all penalised); "
               "raise population or max_generations")
     for e in entries:
+        b = e["best_design_of_sweep"]
+        beaten = (f"  (alpha {b['alpha']:g}'s design does better: {b['Z']:.4f} < {e['Z']:.4f})"
+                  if e["feasible"] and b["Z"] < e["Z"] - 1e-9 else "")
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
-              f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}")
+              f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
     print(f"wrote {out}/design.json, {out}/pareto.png")
     return 0
