@@ -16,6 +16,8 @@ COUNT  ?=
 WORKERS ?=
 SCHEDULER ?=
 LIBRARY ?= library/actuators.h5
+# Pass a library to the design/simulate stages only when LIBRARY is given explicitly.
+LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--library $(LIBRARY))
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-slow meshes library design simulate sensitivity \
@@ -48,13 +50,13 @@ library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COU
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/
-	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT))
+	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG)
 
 simulate: $(STAMP)  ## Simulate SYSTEM (a system TOML) into OUT (default out/<system name>)
-	$(PY) -m network simulate $(SYSTEM) --out $(if $(OUT),$(OUT),out/$(basename $(notdir $(SYSTEM))))
+	$(PY) -m network simulate $(SYSTEM) --out $(if $(OUT),$(OUT),out/$(basename $(notdir $(SYSTEM)))) $(LIBRARY_ARG)
 
 sensitivity: $(STAMP)  ## Map Z over input pressure and duration for DESIGN (a results folder)
-	$(PY) -m design sensitivity $(DESIGN)
+	$(PY) -m design sensitivity $(DESIGN) $(LIBRARY_ARG)
 
 bench-fe: $(STAMP)  ## Benchmark the FE solver per mesh preset
 	$(PY) bench/bench_fe.py
