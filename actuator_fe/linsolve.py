@@ -140,17 +140,6 @@ class SymmetricSolver:
         self.n_solve += 1
         return x
 
-    def _unused_solve(self, rhs: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        if self.backend == "pardiso":
-            b = np.asfortranarray(rhs.reshape(rhs.shape[0], -1), dtype=float)
-            x = self._pardiso_call(33, self._matrix, b).reshape(rhs.shape)
-        else:
-            x = self._lu.solve(rhs)
-        self.solve_time_s += time.perf_counter() - t0
-        self.n_solve += 1
-        return x
-
     def inertia(self):
         """(positive, negative) eigenvalue counts of the last PARDISO factorisation, or None."""
         if self.backend != "pardiso" or self._pardiso is None:

@@ -5,7 +5,10 @@ step by step. At each step the cavity pressure is the Lagrange multiplier of the
 constraint and the whole bordered system is solved by Newton's method (factored as a
 whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singular).
 
-- Predictor: secant extrapolation of the two last converged states (all unknowns).
+- Newton: full Newton by default (2-3 iterations per step on the actuator and the
+  sphere); modified Newton (factors kept while the residual contracts) on request.
+- Predictor: secant extrapolation of the two last converged states (all unknowns);
+  an attempt that wanders off is abandoned early and retried from the last state.
 - Safeguard: backtracking on the step length when a trial state is inadmissible
   (``J <= 0`` at a quadrature point, or a Gent material at its locking limit) or does
   not reduce the scaled residual.
@@ -83,13 +86,16 @@ class InflationSettings:
         cavity area, pressure equations over the solid volume, volume constraint over
         the cavity volume) falls below this.
     max_newton_iterations : int
-        Newton iterations (linear solves) per attempt before the step counts as failed.
+        Newton iterations (linear solves) per attempt before the step counts as failed
+        (three times as many for modified Newton, whose iterations are cheap).
     divergence_factor, stall_iterations : float, int
         An attempt is abandoned when the scaled residual exceeds ``divergence_factor``
         times its initial value, or is still above it after ``stall_iterations``.
-    newton : {'modified', 'full'}
-        'full': a fresh tangent and factorisation every iteration. 'modified': keep
-        the factors (across steps too) while the residual contracts well.
+    newton : {'full', 'modified'}
+        'full' (default): a fresh tangent and factorisation every iteration.
+        'modified': keep the factors (across steps too) while the residual contracts
+        by ``refresh_ratio``; it paid on the t = 4 mm actuator (24 s against 41 s to
+        dV = 4) but not at t = 1.5 and 2.9 mm, where fresh tangents were needed anyway.
     refresh_ratio : float
         Modified Newton refreshes the tangent after an iteration that reduced the
         scaled residual by less than this factor.
@@ -188,7 +194,8 @@ class InflationResult:
         Bending curvature of the bottom edge [1/m] (NaN without a ``bottom_edge``).
     converged : ndarray of bool, shape (n,)
     newton_iterations : ndarray of int, shape (n,)
-        Newton iterations of the successful attempt of each step (0 for point 0).
+        Newton iterations (linear solves) of each step, an abandoned first attempt
+        included (0 for point 0).
     residual_norms : ndarray, shape (n,)
         Final scaled residual norm per point.
     cavity_volume_m3 : ndarray, shape (n,)
@@ -306,7 +313,8 @@ class _Newton:
             return True, z, ev, 0, history, ""
         refresh = not (modified and self.have_factors)
         self.step_refreshes = 0
-        for it in range(1, s.max_newton_iterations + 1):
+        max_its = s.max_newton_iterations * (3 if modified else 1)  # modified iterations are cheap
+        for it in range(1, max_its + 1):
             fresh = False
             if refresh:
                 evk = self.evaluate(z, vt, tangent=True)
@@ -350,7 +358,7 @@ class _Newton:
                 # without the predictor or with a smaller increment
                 return False, z, ev, it, history, f"diverging (scaled residual {history[0]:.2e} -> {rn:.2e})"
             refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
-        return False, z, ev, s.max_newton_iterations, history, "no convergence in max_newton_iterations"
+        return False, z, ev, max_its, history, "no convergence in max_newton_iterations"
 
 
 def _guarded(newton: _Newton, z, vt, v0):

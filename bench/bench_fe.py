@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument("--presets", nargs="+", default=["coarse", "library"])
     ap.add_argument("--thickness", type=float, default=2.9, help="top-layer thickness [mm]")
     ap.add_argument("--max-dv", type=float, default=None, help="largest dv/v0 (default: the solver's)")
-    ap.add_argument("--newton", default="modified", choices=["modified", "full"])
+    ap.add_argument("--newton", default="full", choices=["full", "modified"])
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
