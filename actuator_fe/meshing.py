@@ -13,8 +13,8 @@ sidecar holding ``symmetry`` and ``meta``.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +105,7 @@ def _model_arrays(gmsh) -> MeshArrays:
     groups = [(dim, ptag, gmsh.model.getPhysicalName(dim, ptag),
                [int(e) for e in gmsh.model.getEntitiesForPhysicalGroup(dim, ptag)])
               for dim, ptag in gmsh.model.getPhysicalGroups()]
-    # tetrahedra in the order of their volume entities, as gmsh writes them to a file
+    # tetrahedra in the order of their volume entities (write_msh keeps this order)
     tets, entity_range, n_tets = [], {}, 0
     for e in sorted({e for dim, _, _, ents in groups if dim == 3 for e in ents}):
         t = elements(3, e, _GMSH_TET, 4)
@@ -465,7 +465,7 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
 
         meta = {"kind": "actuator", "half": bool(half), "seed": int(seed),
                 "preset": preset if isinstance(preset, str) else "custom",
-                "preset_sizes_m": {k: v for k, v in vars(sizes).items() if k != "description"},
+                "preset_parameters": {k: v for k, v in vars(sizes).items() if k != "description"},
                 "geometry": geo.describe(),
                 "cavity_volume_exact_m3": geo.cavity_volume(half=half),
                 "ecoflex_volume_exact_m3": geo.ecoflex_volume(half=half),

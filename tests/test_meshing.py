@@ -78,7 +78,7 @@ def test_committed_actuator_meshes(name, t_mm, half):
     check_actuator(tagged, t_mm, half)
     # built with today's coarse preset (regenerate with `make meshes` after changing it)
     sizes = {k: v for k, v in vars(PRESETS["coarse"]).items() if k != "description"}
-    assert tagged.meta["preset_sizes_m"] == pytest.approx(sizes)
+    assert tagged.meta["preset_parameters"] == pytest.approx(sizes)
 
 
 @pytest.mark.parametrize("ratio", [1.5, 2.0])
