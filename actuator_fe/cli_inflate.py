@@ -114,7 +114,8 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
     K = result.curvature_per_m / KAPPA_REF_PER_M
     cols = {"volume_change_m3": dv, "dV": dv / V0_M3, "pressure_Pa": result.pressure_Pa, "P": P,
             "curvature_per_m": result.curvature_per_m, "K": K, "converged": result.converged.astype(int),
-            "newton_iterations": result.newton_iterations, "residual_norm": result.residual_norms}
+            "newton_iterations": result.newton_iterations, "residual_norm": result.residual_norms,
+            "gent_lock_fraction": result.gent_fraction}
     with open(out / "curves.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(list(cols))
@@ -124,7 +125,8 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
     doc = {"thickness_mm": args.thickness, "mesh": args.mesh, "half": bool(args.half),
            "units": {"volume_change_m3": "m^3", "pressure_Pa": "Pa", "curvature_per_m": "1/m",
                      "dV": "dv / v0, v0 = 4078.125 mm^3", "P": "p / G, G = 19.43 kPa",
-                     "K": "kappa / kappa_ref, kappa_ref = pi / 75 mm"},
+                     "K": "kappa / kappa_ref, kappa_ref = pi / 75 mm",
+                     "gent_lock_fraction": "max (I1bar - 3) / Jm in the Ecoflex"},
            "stop_reason": result.stop_reason, "success": result.success, "message": result.message,
            "n_dofs": result.n_dofs, "wall_time_s": result.wall_time_s, "volume_factor": result.volume_factor,
            "timings": result.timings, "settings": result.settings, "mesh_meta": meta,

@@ -120,7 +120,7 @@ class InflationSettings:
 
     max_volume_change: float = 20.0
     initial_increment: float = 0.05
-    min_increment: float = 1e-4
+    min_increment: float = 2e-3
     max_increment: float = 0.5
     growth: float = 1.5
     cutback: float = 0.5
