@@ -710,3 +710,42 @@ def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str
                      out=Path(out), parts_dir=Path(parts_dir) if parts_dir else default_parts_dir(out),
                      provenance=provenance_for(config, command=command), n_grid=n_grid,
                      options=dict(options or {}))
+
+
+def _never_compute(task: ThicknessTask) -> TaskOutcome:
+    return TaskOutcome(thickness_m=task.thickness_m, curve=None,
+                       error="no part file for this thickness (library written from parts only)")
+
+
+def plan_from_parts(*, out, parts_dir, key: str | None = None, thicknesses_m=None, n_grid: int = DEFAULT_GRID_POINTS,
+                    command: str = "") -> BuildPlan:
+    """A plan that only collects kept part files (computes nothing).
+
+    The configuration is the one stored in the parts themselves (so the library's
+    provenance is what those curves were computed with, even if the code's defaults
+    have changed since). ``key`` picks a configuration when the folder holds several
+    (default: the one with the most parts); ``thicknesses_m`` defaults to all of its
+    parts.
+    """
+    import json
+    from collections import Counter
+
+    from .parts import read_part
+
+    parts_dir = Path(parts_dir)
+    files = sorted(parts_dir.glob("t*nm-*.npz"))
+    keys = Counter(f.stem.split("-", 1)[1] for f in files)
+    if not keys:
+        raise BuildError(f"no part files in {parts_dir}")
+    key = key or keys.most_common(1)[0][0]
+    mine = [f for f in files if f.stem.endswith(key)]
+    if not mine:
+        raise BuildError(f"no part files with configuration {key} in {parts_dir} (present: {', '.join(keys)})")
+    with np.load(mine[0], allow_pickle=False) as z:
+        config = json.loads(str(z["header"]))["config"]
+    if fingerprint(config) != key:
+        raise BuildError(f"part configuration does not match its key {key}")
+    if thicknesses_m is None:
+        thicknesses_m = [read_part(f, key=key).thickness_m for f in mine]
+    return BuildPlan(thicknesses_m=tuple(thicknesses_m), config=config, task_fn=_never_compute, out=Path(out),
+                     parts_dir=parts_dir, provenance=provenance_for(config, command=command), n_grid=n_grid)

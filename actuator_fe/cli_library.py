@@ -40,6 +40,9 @@ def add_arguments(parser) -> None:
                         help="folder for the figures (default: <out folder>/figures)")
     parser.add_argument("--no-figures", action="store_true", help="do not draw figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--from-parts", nargs="?", const="auto", default=None, metavar="KEY",
+                        help="compute nothing: write the library from the kept part files (of configuration "
+                             "KEY, default the most common), with the configuration stored in them")
     parser.add_argument("--source", choices=("fe", "synthetic"), default="fe",
                         help="fe (default), or synthetic: analytic stand-in curves for testing the build")
 
@@ -63,10 +66,18 @@ def run(args) -> int:
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
     try:
-        plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
-                          source=args.source, parts_dir=args.parts, n_grid=args.grid,
-                          command=_command_line())
-        report = run_build(plan, workers=args.workers, threads=args.threads, scheduler=args.scheduler,
+        if args.from_parts:
+            from .build import default_parts_dir, plan_from_parts
+
+            plan = plan_from_parts(out=out, parts_dir=args.parts or default_parts_dir(out),
+                                   key=None if args.from_parts == "auto" else args.from_parts,
+                                   thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
+        else:
+            plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
+                              source=args.source, parts_dir=args.parts, n_grid=args.grid,
+                              command=_command_line())
+        report = run_build(plan, workers=0 if args.from_parts else args.workers, threads=args.threads,
+                           scheduler=None if args.from_parts else args.scheduler,
                            progress=not args.no_progress)
     except BuildError as exc:
         raise UsageError(str(exc)) from None

@@ -458,3 +458,18 @@ def test_network_simulates_on_the_coarse_fe_library(coarse_build, tmp_path):
     resp = json.loads((tmp_path / "o" / "response.json").read_text())
     thick, thin = resp["actuators"]
     assert resp["ok"] and thick["K_max"] > 0 and thin["K_max"] > thick["K_max"]
+
+
+def test_from_parts_writes_the_library_with_the_stored_configuration(tmp_path):
+    plan = _plan(tmp_path, thicknesses=SIX[:3])
+    B.run_build(plan, workers=0, progress=False, log=lambda s: None)
+    again = B.plan_from_parts(out=tmp_path / "again.h5", parts_dir=plan.parts_dir, n_grid=301)
+    assert again.key == plan.key and again.thicknesses_m == plan.thicknesses_m
+    report = B.run_build(again, workers=0, progress=False, log=lambda s: None)
+    assert report.ok and report.n_reused == 3
+    # same content as the build that computed them (its command aside)
+    B.run_build(B.BuildPlan(**{**plan.__dict__, "out": tmp_path / "first.h5"}), workers=0,
+                progress=False, log=lambda s: None)
+    assert_same_library(tmp_path / "first.h5", tmp_path / "again.h5")
+    with pytest.raises(B.BuildError, match="no part files"):
+        B.plan_from_parts(out=tmp_path / "x.h5", parts_dir=tmp_path / "empty")
