@@ -487,6 +487,20 @@ class _Progress:
             self._bar.close()
 
 
+def _exit_with_parent(parent_pid: int, poll_s: float = 2.0) -> None:
+    """Worker initializer: end this worker when the coordinating process is gone
+    (killed builds must not leave orphan workers computing for nobody)."""
+    import threading
+
+    def watch():
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
 def _iterate_local(task_fn, tasks, workers: int):
     """Yield (task, outcome) as tasks finish, in spawned worker processes."""
     import concurrent.futures as cf
@@ -498,7 +512,8 @@ def _iterate_local(task_fn, tasks, workers: int):
         return
     # spawn, not fork: a clean interpreter per worker (gmsh and MKL keep global state)
     # whose thread settings are applied before the solver's libraries load.
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                  initializer=_exit_with_parent, initargs=(os.getpid(),))
     futures = {}
     try:
         futures = {pool.submit(task_fn, task): task for task in tasks}

@@ -152,8 +152,12 @@ def test_killed_build_resumes_to_the_same_library(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(parts.glob("t*.npz")):
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
+    os.kill(proc.pid, signal.SIGKILL)  # the coordinator only: its workers must follow
     proc.wait(timeout=30)
+    time.sleep(4)  # the workers poll for their parent every 2 s
+    gone = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True)
+    os.killpg(proc.pid, signal.SIGKILL) if gone.stdout.strip() else None
+    assert not gone.stdout.strip(), "orphan workers outlived the killed build"
     kept = list(parts.glob("t*.npz"))
     assert 1 <= len(kept) < 6, proc.stdout.read()
     assert not (tmp_path / "k" / "lib.h5").exists()

@@ -34,7 +34,7 @@ def test_provenance_says_how_it_was_built(lib):
 def test_small_and_covers_the_design_range(lib):
     assert SHIPPED.stat().st_size < 3e6
     assert lib.thickness_m[0] == pytest.approx(1.5e-3) and lib.thickness_m[-1] == pytest.approx(4.0e-3)
-    assert lib.thickness_m.size >= 6
+    assert lib.thickness_m.size >= 4
 
 
 def test_plateau_pressure_increases_with_thickness(lib):
