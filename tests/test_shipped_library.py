@@ -34,7 +34,7 @@ def test_provenance_says_how_it_was_built(lib):
 def test_small_and_covers_the_design_range(lib):
     assert SHIPPED.stat().st_size < 3e6
     assert lib.thickness_m[0] == pytest.approx(1.5e-3) and lib.thickness_m[-1] == pytest.approx(4.0e-3)
-    assert lib.thickness_m.size >= 4
+    assert lib.thickness_m.size >= 8
 
 
 def test_plateau_pressure_increases_with_thickness(lib):
@@ -49,13 +49,11 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
         assert np.all(np.diff(K) < 0), (frac, K)
 
 
-def test_leave_one_out_error(lib):
-    """Each interior thickness predicted from its two neighbours. P meets the 2 % target;
-    K does not at the shipped spacing (measured 5.4 % with 4 thicknesses: see
-    library/README.md), so this pins the measured bound against regressions."""
+def test_leave_one_out_error_within_target(lib):
+    """Each interior thickness predicted from its two neighbours (twice the library's
+    spacing) within 2 % of its range (measured: P 1.21 %, K 1.55 %)."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
-    assert max(e.P_rel for e in errs) < 0.02
-    assert max(e.K_rel for e in errs) < 0.06
+    assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +93,7 @@ def test_fig3d_actuator_2_bends_later_and_less(fig3):
 
 
 def test_fig3e_both_reach_the_same_curvature_at_different_times(fig3):
-    """Paper: both about 45 1/m, at different times. Measured: 22.8 and 23.8 1/m, peaks
+    """Paper: both about 45 1/m, at different times. Measured: 22.8 and 23.5 1/m, peaks
     at 2.5 s and 4.4 s."""
     (k1, k2), (t1, t2) = _kmax(fig3["fig3e"]), _tmax(fig3["fig3e"])
     assert k2 == pytest.approx(k1, rel=0.1) and t2 - t1 > 1.0
