@@ -35,8 +35,13 @@ from .constants import THICKNESS_MAX_M, THICKNESS_MIN_M
 from .library import DEFAULT_GRID_POINTS, RawCurve, write_library
 from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, write_part
 
-#: The paper's library: 22 thicknesses evenly spaced in [1.5, 4.0] mm.
-DEFAULT_COUNT = 22
+#: The paper's library had 22 thicknesses evenly spaced in [1.5, 4.0] mm.
+PAPER_COUNT = 22
+#: Default: 8, every 3rd of the paper's 22 (so a 22-thickness build resumes from it).
+#: Leave-one-out on the shipped 8 (each thickness from neighbours 0.71 mm apart) errs
+#: by at most 1.21 % (P) and 1.55 % (K) of a curve's range, inside the 2 % target
+#: (library/README.md).
+DEFAULT_COUNT = 8
 #: Mesh preset of the shipped library.
 DEFAULT_PRESET = "library"
 #: Minimum number of converged points for a curve to enter the library.
