@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
 
 
@@ -48,6 +49,8 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         p = sub.add_parser(name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", ""))
         mod.add_arguments(p)
     args = parser.parse_args(argv)
+    # Warnings of the packages are one line on stderr, like errors.
+    warnings.formatwarning = lambda message, category, *a, **k: f"{prog}: warning: {message}\n"
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2

@@ -15,6 +15,7 @@ below zero a recovered tube length is).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +110,10 @@ class Problem:
         return [(f"P_input_{k + 1}", f"T_input_{k + 1}") for k in range(self.n_resp)]
 
 
+class UnreachableTargetWarning(UserWarning):
+    """A target curvature lies above what the library's actuator can reach."""
+
+
 def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem:
     """Check a target against the library and lay out its design space.
 
@@ -116,8 +121,13 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
     ------
     InfeasibleTargetError
         If a fixed thickness or the free-thickness bounds lie outside the library's
-        thickness range, or a target curvature exceeds the largest curvature the
-        library holds for that actuator.
+        thickness range.
+
+    Warns
+    -----
+    UnreachableTargetWarning
+        If a target curvature exceeds the largest curvature the library holds for that
+        actuator.
     """
     lo_m, hi_m = interpolator.thickness_range_m
     t_lo, t_hi = target.bounds["thickness_mm"]
@@ -140,12 +150,13 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
     else:
         K_avail = np.interp(target.thickness_mm * 1e-3, interpolator.thickness_m, K_lib)
     for r in target.responses:
-        over = r.K_max > K_avail * (1 + 1e-9)
-        if np.any(over):
-            k = int(np.argmax(over))
-            raise InfeasibleTargetError(
+        # An unreachable curvature is still a well-posed request: the designer gets as
+        # close as the library allows, and d_i cannot fall below the shortfall.
+        for k in np.nonzero(r.K_max > K_avail * (1 + 1e-9))[0]:
+            warnings.warn(
                 f"K_max[{k}] = {r.K_max[k]:g} exceeds the largest curvature in the library "
-                f"for that actuator ({K_avail[k]:.4g})")
+                f"for that actuator ({K_avail[k]:.4g}); d_{k + 1} >= {r.K_max[k] - K_avail[k]:.4g}",
+                UnreachableTargetWarning, stacklevel=2)
     b = target.bounds
     blocks = []
     if target.mode == "paper":

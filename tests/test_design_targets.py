@@ -86,3 +86,22 @@ def test_design_never_imports_the_fe_stack():
             "print(any(m.split('.')[0] in ('gmsh', 'skfem') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_unreachable_curvature_warns_and_still_designs(tmp_path):
+    """A K* above the library's reach is a one-line warning, not an error."""
+    import subprocess
+    import sys
+
+    from actuator_fe.library import write_synthetic_library
+
+    lib = write_synthetic_library(tmp_path / "lib.h5")
+    target = tmp_path / "far.toml"
+    target.write_text('name = "far"\nthickness_mm = [4.0]\nK_max = [2.5]\nT_max = [0.3]\n'
+                      'population = 8\nmax_generations = 3\nrestarts = 0\n')
+    r = subprocess.run([sys.executable, "-m", "design", "run", str(target), "--library", str(lib),
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    warning = [line for line in r.stderr.splitlines() if "warning" in line]
+    assert len(warning) == 1 and "K_max[0] = 2.5 exceeds" in warning[0]
+    assert (tmp_path / "out" / "design.json").is_file()
