@@ -245,6 +245,7 @@ def write_library(path, curves: Sequence[RawCurve], *, provenance: dict[str, Any
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; a library is meant to be shared
     try:
         with h5py.File(tmp, "w") as f:
             f.attrs.update({
