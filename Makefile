@@ -20,7 +20,7 @@ LIBRARY ?= library/actuators.h5
 LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--library $(LIBRARY))
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test test-slow meshes library design simulate sensitivity \
+.PHONY: help venv test test-slow meshes library library-report design simulate sensitivity \
         bench-fe bench-library bench-network bench-design clean
 
 help:  ## List the targets
@@ -57,6 +57,9 @@ simulate: $(STAMP)  ## Simulate SYSTEM (a system TOML) into OUT (default out/<sy
 
 sensitivity: $(STAMP)  ## Map Z over input pressure and duration for DESIGN (a results folder)
 	$(PY) -m design sensitivity $(DESIGN) $(LIBRARY_ARG)
+
+library-report: $(STAMP)  ## Print the library's tables (ranges, plateaus, leave-one-out, Fig. 3 cases)
+	$(PY) -m actuator_fe.library_report $(LIBRARY) --fig3
 
 bench-fe: $(STAMP)  ## Benchmark the FE solver per mesh preset
 	$(PY) bench/bench_fe.py
