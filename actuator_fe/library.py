@@ -10,9 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
-import os
 import subprocess
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
+from .atomic import atomic_output
 from .constants import G_PA, KAPPA_REF_PER_M, THICKNESS_MAX_M, THICKNESS_MIN_M, V0_M3
 from .interpolation import ActuatorInterpolator
 
@@ -242,11 +241,7 @@ def write_library(path, curves: Sequence[RawCurve], *, provenance: dict[str, Any
     provenance = dict(provenance or {})
     t, grid, P, K, dV_max = resample(curves, n_grid)
     curves = sorted(curves, key=lambda c: c.thickness_m)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; a library is meant to be shared
-    try:
+    with atomic_output(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs.update({
                 "schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION,
@@ -287,10 +282,6 @@ def write_library(path, curves: Sequence[RawCurve], *, provenance: dict[str, Any
                                           ("converged", c.converged, "1 (bool)")):
                     ds = rg.create_dataset(name, data=data)
                     ds.attrs["units"] = units
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_output, write_bytes_atomic
 from .library import RawCurve
 
 #: Bumped when the content or meaning of a part file changes.
@@ -71,21 +70,8 @@ def prepare_parts_dir(path) -> Path:
     path.mkdir(parents=True, exist_ok=True)
     ignore = path / ".gitignore"
     if not ignore.exists():
-        _atomic_write_bytes(ignore, _IGNORE_ALL.encode())
+        write_bytes_atomic(ignore, _IGNORE_ALL.encode())
     return path
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_part(parts_dir, curve: RawCurve, *, key: str, config: dict[str, Any]) -> Path:
@@ -111,18 +97,10 @@ def write_part(parts_dir, curve: RawCurve, *, key: str, config: dict[str, Any]) 
     path = parts_dir / part_name(curve.thickness_m, key)
     header = {"part_format": PART_FORMAT_VERSION, "key": key, "config": config,
               "thickness_m": curve.thickness_m, "stop_reason": curve.stop_reason, "meta": curve.meta}
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=parts_dir)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, volume_change_m3=curve.volume_change_m3, pressure_Pa=curve.pressure_Pa,
-                     curvature_per_m=curve.curvature_per_m, converged=curve.converged,
-                     header=np.array(canonical_json(header)))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_output(path, mode=0o600) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, volume_change_m3=curve.volume_change_m3, pressure_Pa=curve.pressure_Pa,
+                 curvature_per_m=curve.curvature_per_m, converged=curve.converged,
+                 header=np.array(canonical_json(header)))
     return path
 
 

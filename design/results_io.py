@@ -34,12 +34,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from actuator_fe.atomic import write_text_atomic
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 from design import lengths as _lengths
 from network.fluid import T_MAX_S
@@ -47,22 +46,6 @@ from network.tube_laws import reynolds_number
 
 SCHEMA = "viscous-sequencing-design"
 SCHEMA_VERSION = "1.0"
-
-
-def write_text_atomic(path, text: str) -> Path:
-    """Write text to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def _clean(value):
