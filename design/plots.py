@@ -149,14 +149,19 @@ def plot_pareto(Z1, Z2, alpha, pareto_mask, compromise, *, ax=None):
     return ax
 
 
-def save_pareto(path, *args, **kw):
+def _save_single(path, plot, figsize, *args, **kw):
+    """Draw ``plot(*args, ax=ax, **kw)`` on a new figure and write it to ``path``."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.8, 4.6))
-    plot_pareto(*args, ax=ax, **kw)
+    fig, ax = plt.subplots(figsize=figsize)
+    plot(*args, ax=ax, **kw)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return Path(path)
+
+
+def save_pareto(path, *args, **kw):
+    return _save_single(path, plot_pareto, (5.8, 4.6), *args, **kw)
 
 
 def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None):
@@ -190,10 +195,4 @@ def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None):
 
 
 def save_sensitivity(path, *args, **kw):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.2, 4.8))
-    plot_sensitivity(*args, ax=ax, **kw)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return _save_single(path, plot_sensitivity, (6.2, 4.8), *args, **kw)
