@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from actuator_fe.cavity import cavity_volume_terms
-from actuator_fe.kernels import HAVE_NUMBA, mixed_tangent, scatter_add, stiffness_uu
+from actuator_fe.kernels import HAVE_NUMBA, cavity_terms, mixed_tangent, scatter_add, stiffness_uu
 from actuator_fe.materials import Gent, point_response
 
 __all__ = ["SparsityPattern", "MixedProblem", "Evaluation"]
@@ -136,7 +136,8 @@ class MixedProblem:
         Tetrahedral quadrature order (positive weights: 2, 5, 6, 7).
     fused_kernels : bool
         Form the material tangent inside the compiled element kernel (numba) instead
-        of storing it at every quadrature point (same result, faster).
+        of storing it at every quadrature point, and the cavity terms in their compiled
+        kernel (same results, faster, parallel over elements and facets).
     """
 
     def __init__(self, tagged, materials: dict, intorder: int = 2, fused_kernels: bool = True):
@@ -320,8 +321,9 @@ class MixedProblem:
         if not admissible:
             return Evaluation(None, None, np.nan, False, min_J, gent_frac)
         Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
-        V, g, H = cavity_volume_terms(self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals,
-                                      self.cav_dA, self.origin, order=2 if tangent else 1)
+        terms = cavity_terms if HAVE_NUMBA and self.fused_kernels else cavity_volume_terms
+        V, g, H = terms(self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals,
+                        self.cav_dA, self.origin, order=2 if tangent else 1)
         g = g.reshape(-1, 30)
         R -= pc * np.bincount(self.cav_udofs.ravel(), weights=g.ravel(), minlength=self.n_total)
         R[self.pc_index] = -(V - target_volume)

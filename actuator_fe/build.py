@@ -37,11 +37,11 @@ from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, 
 
 #: The paper's library had 22 thicknesses evenly spaced in [1.5, 4.0] mm.
 PAPER_COUNT = 22
-#: Default: 8, every 3rd of the paper's 22 (so a 22-thickness build resumes from it).
-#: Leave-one-out on the shipped 8 (each thickness from neighbours 0.71 mm apart) errs
-#: by at most 1.21 % (P) and 1.55 % (K) of a curve's range, inside the 2 % target
-#: (library/README.md).
-DEFAULT_COUNT = 8
+#: Default: the paper's 22. Every 3rd of them (8, neighbours 0.71 mm apart) was
+#: tried first: on the converged `library` mesh its leave-one-out error in K reached
+#: 4.51 % of a curve's range at t = 2.214 mm (target 2 %; K is convex in t at the thin
+#: end), see library/README.md.
+DEFAULT_COUNT = PAPER_COUNT
 #: Mesh preset of the shipped library.
 DEFAULT_PRESET = "library"
 #: Minimum number of converged points for a curve to enter the library.
@@ -292,15 +292,22 @@ def synthetic_config(n_points: int = 200, preset: str = "none") -> dict[str, Any
 
 # ------------------------------------------------------------------ workers -------
 def limit_threads(n: int) -> None:
-    """Use ``n`` BLAS / OpenMP / MKL (PARDISO) threads in this process (0: unchanged).
+    """Use ``n`` BLAS / OpenMP / MKL (PARDISO) / numba threads in this process (0: unchanged).
 
     The environment variables take effect for libraries loaded afterwards; MKL, if
-    already loaded, is also told directly through ``mkl_set_num_threads``.
+    already loaded, is also told directly through ``mkl_set_num_threads``, and numba's
+    parallel kernels (the FE assembly) through ``numba.set_num_threads``.
     """
     if not n:
         return
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ[var] = str(int(n))
+    try:
+        import numba
+
+        numba.set_num_threads(min(int(n), numba.config.NUMBA_NUM_THREADS))
+    except ImportError:
+        pass
     import ctypes
     import glob
 

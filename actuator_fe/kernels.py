@@ -76,20 +76,29 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
 
 
 if numba is not None:
-    @numba.njit(cache=True)
+    @numba.njit(cache=True, parallel=True)
     def _mixed_tangent_numba(F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover - compiled
         E = grads.shape[2]
-        Q = grads.shape[3]
         npair = iu.shape[0]
         Kup_out = np.zeros((E, 30, 4))
         Kuu_out = np.zeros((E, npair))
+        chunk = 64  # elements per task: scratch arrays are allocated once per chunk
+        for c in numba.prange((E + chunk - 1) // chunk):
+            _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
+                                 Kuu_out, Kup_out)
+        return Kuu_out, Kup_out
+
+    @numba.njit(cache=True)
+    def _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, e0, e1, Kuu_out, Kup_out):  # pragma: no cover
+        Q = grads.shape[3]
+        npair = iu.shape[0]
         A = np.empty((3, 3, 3, 3))
         T = np.empty((3, 3, 3, 10))
         K = np.empty((30, 30))
         FiT = np.empty((3, 3))
         D = np.empty((3, 3))
         cof = np.empty((3, 3))
-        for e in range(E):
+        for e in range(e0, e1):
             K[:, :] = 0.0
             for q in range(Q):
                 f = F[:, :, e, q]
@@ -149,7 +158,6 @@ if numba is not None:
                             Kup_out[e, row, b] += s * pvalues[b, e, q]
             for k in range(npair):
                 Kuu_out[e, k] = K[iu[k], ju[k]]  # row node <= column node: computed
-        return Kuu_out, Kup_out
 
 
 def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
@@ -197,3 +205,129 @@ def scatter_add(data: np.ndarray, values: np.ndarray, keep: np.ndarray, pos: np.
         data += np.bincount(pos, weights=flat[keep], minlength=data.size)
     else:
         _scatter_add_numba(data, flat, keep, pos)
+
+
+if numba is not None:
+    @numba.njit(cache=True, parallel=True)
+    def _cavity_terms_numba(values, grads, nodal_u, X, normals, dA, origin, order):  # pragma: no cover
+        nb = values.shape[0]
+        nf = values.shape[1]
+        Q = values.shape[2]
+        vol_f = np.zeros(nf)
+        g = np.zeros((nf, nb, 3))
+        H = np.zeros((nf, nb, 3, nb, 3)) if order >= 2 else np.zeros((1, nb, 3, nb, 3))
+        for f in numba.prange(nf):
+            F = np.empty((3, 3))
+            cof = np.empty((3, 3))
+            x = np.empty(3)
+            c = np.empty(3)
+            eN = np.empty((3, 3))
+            M = np.empty((3, 3, 3))
+            T = np.empty((3, 3))
+            xe = np.empty((3, 3))
+            Gm = np.empty((nb, 3))
+            S = np.empty((nb, nb))
+            for q in range(Q):
+                for i in range(3):
+                    s = 0.0
+                    for n in range(nb):
+                        s += nodal_u[n, i, f] * values[n, f, q]
+                    x[i] = X[i, f, q] + s - origin[i]
+                    for J in range(3):
+                        s = 0.0
+                        for n in range(nb):
+                            s += nodal_u[n, i, f] * grads[n, J, f, q]
+                        F[i, J] = s + (1.0 if i == J else 0.0)
+                cof[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
+                cof[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
+                cof[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
+                cof[1, 0] = F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]
+                cof[1, 1] = F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]
+                cof[1, 2] = F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]
+                cof[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
+                cof[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
+                cof[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+                N0 = normals[0, f, q]
+                N1 = normals[1, f, q]
+                N2 = normals[2, f, q]
+                for i in range(3):
+                    c[i] = cof[i, 0] * N0 + cof[i, 1] * N1 + cof[i, 2] * N2
+                vol_f[f] -= dA[f, q] * (x[0] * c[0] + x[1] * c[1] + x[2] * c[2]) / 3.0
+                if order == 0:
+                    continue
+                w = -dA[f, q] / 3.0
+                # eN[L, N] = e_JLN N_J
+                eN[0, 0] = 0.0
+                eN[1, 1] = 0.0
+                eN[2, 2] = 0.0
+                eN[1, 2] = N0
+                eN[2, 1] = -N0
+                eN[2, 0] = N1
+                eN[0, 2] = -N1
+                eN[0, 1] = N2
+                eN[1, 0] = -N2
+                # M[i, k, L] = e_ikm F_mN eN[L, N]; FeN[m, L] = F_mN eN[L, N]
+                for m in range(3):
+                    for L in range(3):
+                        T[m, L] = F[m, 0] * eN[L, 0] + F[m, 1] * eN[L, 1] + F[m, 2] * eN[L, 2]
+                for L in range(3):
+                    M[0, 1, L] = T[2, L]
+                    M[1, 2, L] = T[0, L]
+                    M[2, 0, L] = T[1, L]
+                    M[0, 2, L] = -T[1, L]
+                    M[1, 0, L] = -T[2, L]
+                    M[2, 1, L] = -T[0, L]
+                    M[0, 0, L] = 0.0
+                    M[1, 1, L] = 0.0
+                    M[2, 2, L] = 0.0
+                # T[k, L] = x_i M[i, k, L]
+                for k in range(3):
+                    for L in range(3):
+                        T[k, L] = x[0] * M[0, k, L] + x[1] * M[1, k, L] + x[2] * M[2, k, L]
+                for n in range(nb):
+                    vn = values[n, f, q]
+                    for cc in range(3):
+                        g[f, n, cc] += w * (c[cc] * vn + T[cc, 0] * grads[n, 0, f, q]
+                                            + T[cc, 1] * grads[n, 1, f, q] + T[cc, 2] * grads[n, 2, f, q])
+                if order < 2:
+                    continue
+                # xe[c, d] = x_i e_icd
+                xe[0, 0] = 0.0
+                xe[1, 1] = 0.0
+                xe[2, 2] = 0.0
+                xe[1, 2] = x[0]
+                xe[2, 1] = -x[0]
+                xe[2, 0] = x[1]
+                xe[0, 2] = -x[1]
+                xe[0, 1] = x[2]
+                xe[1, 0] = -x[2]
+                # S[n, m] = dphi_nL eN[L, N] dphi_mN; Gm[m, cd..] via M: Mg[c, d, m] = M_cdL dphi_mL
+                for n in range(nb):
+                    for Nn in range(3):
+                        Gm[n, Nn] = (grads[n, 0, f, q] * eN[0, Nn] + grads[n, 1, f, q] * eN[1, Nn]
+                                     + grads[n, 2, f, q] * eN[2, Nn])
+                for n in range(nb):
+                    for m in range(nb):
+                        S[n, m] = (Gm[n, 0] * grads[m, 0, f, q] + Gm[n, 1] * grads[m, 1, f, q]
+                                   + Gm[n, 2] * grads[m, 2, f, q])
+                for n in range(nb):
+                    wv = w * values[n, f, q]
+                    for m in range(nb):
+                        gm0 = grads[m, 0, f, q]
+                        gm1 = grads[m, 1, f, q]
+                        gm2 = grads[m, 2, f, q]
+                        wS = w * S[n, m]
+                        for cc in range(3):
+                            for d in range(3):
+                                h1 = wv * (M[cc, d, 0] * gm0 + M[cc, d, 1] * gm1 + M[cc, d, 2] * gm2)
+                                H[f, n, cc, m, d] += h1 + wS * xe[cc, d]
+                                H[f, m, d, n, cc] += h1
+        return vol_f.sum(), g, H
+
+
+def cavity_terms(values, grads, nodal_u, X, normals, dA, origin, order):
+    """Compiled `actuator_fe.cavity.cavity_volume_terms` (same arguments and results),
+    parallel over the facets."""
+    c = np.ascontiguousarray
+    V, g, H = _cavity_terms_numba(c(values), c(grads), c(nodal_u), c(X), c(normals), c(dA), c(origin), int(order))
+    return V, (g if order >= 1 else None), (H if order >= 2 else None)

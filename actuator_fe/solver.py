@@ -8,7 +8,8 @@ whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singu
 - Newton: full Newton by default (2-3 iterations per step on the actuator and the
   sphere); modified Newton (factors kept while the residual contracts) on request.
 - Predictor: secant extrapolation of the two last converged states (all unknowns);
-  an attempt that wanders off is abandoned early and retried from the last state.
+  an attempt that wanders off is abandoned early and retried from the last state
+  (one that stalls close to a solution is not: the increment is cut back).
 - Safeguard: backtracking on the step length when a trial state is inadmissible
   (``J <= 0`` at a quadrature point, or a Gent material at its locking limit) or does
   not reduce the scaled residual.
@@ -90,7 +91,11 @@ class InflationSettings:
         (three times as many for modified Newton, whose iterations are cheap).
     divergence_factor, stall_iterations : float, int
         An attempt is abandoned when the scaled residual exceeds ``divergence_factor``
-        times its initial value, or is still above it after ``stall_iterations``.
+        times its initial value, or is still above it after ``stall_iterations``, or
+        (from that iteration on) has not fallen by ``stall_reduction`` over the last
+        three iterations (0 disables this test): in its basin Newton gains far more,
+        and near a local instability of the mesh (a crease at a chamber corner) it only
+        oscillates, so a cut-back is cheaper.
     newton : {'full', 'modified'}
         'full' (default): a fresh tangent and factorisation every iteration.
         'modified': keep the factors (across steps too) while the residual contracts
@@ -133,6 +138,7 @@ class InflationSettings:
     max_newton_iterations: int = 8
     divergence_factor: float = 1e3
     stall_iterations: int = 4
+    stall_reduction: float = 0.1
     newton: str = "full"
     refresh_ratio: float = 0.1
     max_backtracks: int = 8
@@ -159,6 +165,8 @@ class InflationSettings:
         for name in ("easy_iterations", "easy_refreshes", "max_steps", "max_newton_iterations"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
+        if not 0.0 <= self.stall_reduction < 1.0:
+            raise ValueError("InflationSettings: `stall_reduction` must lie in [0, 1)")
         if not self.residual_growth >= 1.0:
             raise ValueError("InflationSettings: `residual_growth` must be >= 1")
         if not (isinstance(self.max_backtracks, int) and self.max_backtracks >= 0):
@@ -353,10 +361,13 @@ class _Newton:
             history.append(rn)
             if rn < s.residual_tol:
                 return True, z, ev, it, history, ""
-            if rn > s.divergence_factor * history[0] or (it >= s.stall_iterations and rn > history[0]):
-                # wandering away from the start: give up early, the caller retries
-                # without the predictor or with a smaller increment
-                return False, z, ev, it, history, f"diverging (scaled residual {history[0]:.2e} -> {rn:.2e})"
+            wandering = rn > s.divergence_factor * history[0] or (it >= s.stall_iterations and rn > history[0])
+            stalled = it >= s.stall_iterations and len(history) >= 4 and rn > s.stall_reduction * history[-4]
+            if wandering or stalled:
+                # give up early: the caller retries without the predictor (after a
+                # wandering attempt) or with a smaller increment
+                word = "diverging" if wandering else "stalled"
+                return False, z, ev, it, history, f"{word} (scaled residual {history[0]:.2e} -> {rn:.2e})"
             refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
         return False, z, ev, max_its, history, "no convergence in max_newton_iterations"
 
@@ -441,7 +452,9 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         else:
             zp = z0
         ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
-        if not ok and zp is not z0:  # retry once from the last converged state
+        if not ok and zp is not z0 and not msg.startswith("stalled"):
+            # retry once from the last converged state, unless Newton got close and
+            # stalled there (a local instability, not a bad prediction)
             ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2
         if not ok:

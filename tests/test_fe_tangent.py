@@ -70,7 +70,10 @@ def test_undeformed_volume_of_cube_faces():
 def test_fused_kernel_equals_numpy_path():
     pb = _problem()
     z = _random_state(pb, seed=4)
-    a = pb.evaluate(z, 0.5).matrix
+    ea = pb.evaluate(z, 0.5)
     pb.fused_kernels = False
-    b = pb.evaluate(z, 0.5).matrix
+    eb = pb.evaluate(z, 0.5)
+    a, b = ea.matrix, eb.matrix
     assert np.abs((a - b).toarray()).max() < 1e-12 * np.abs(b.toarray()).max()
+    assert np.abs(ea.residual - eb.residual).max() < 1e-12 * np.abs(eb.residual).max()
+    assert abs(ea.volume - eb.volume) < 1e-13 * abs(eb.volume)
