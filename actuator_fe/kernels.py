@@ -1,16 +1,23 @@
-"""Compiled element kernels (numba): the displacement-displacement stiffness blocks.
+"""Compiled element kernels (numba): stiffness blocks and the cavity-volume terms.
 
 The einsum ``K[e, n c, m d] = sum_q sum_JL dN[n, J] A[c, J, d, L] dN[m, L]`` over
-elements and quadrature points is the one hot loop of the assembly; numpy's einsum
-and stacked matmul are 5-10x slower on these 30 x 30 blocks than a compiled loop.
-Without numba the numpy einsum is used (same result).
+elements and quadrature points is the hot loop of the assembly; numpy's einsum and
+stacked matmul are 5-10x slower on these 30 x 30 blocks than a compiled loop. The
+cavity's volume, follower-load vector and load stiffness (`cavity_terms`, the same
+algebra as `actuator_fe.cavity.cavity_volume_terms`) are compiled too. The fused
+tangent and the cavity kernel run in parallel over chunks of elements / facets with
+numba's threads (``NUMBA_NUM_THREADS``; the library build sets one per worker).
+Measured on the coarse t = 2.9 mm actuator (24.5k unknowns, 2 cores, idle machine):
+one tangent evaluation 0.093 s before, 0.060 s compiled on one thread, 0.053 s on
+two; one residual evaluation 0.023 s -> 0.014 s. Without numba the numpy einsums are
+used (same result).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["stiffness_uu", "mixed_tangent", "HAVE_NUMBA"]
+__all__ = ["stiffness_uu", "mixed_tangent", "cavity_terms", "scatter_add", "HAVE_NUMBA"]
 
 try:
     import numba

@@ -8,13 +8,14 @@ whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singu
 - Newton: full Newton by default (2-3 iterations per step on the actuator and the
   sphere); modified Newton (factors kept while the residual contracts) on request.
 - Predictor: secant extrapolation of the two last converged states (all unknowns);
-  an attempt that wanders off is abandoned early and retried from the last state
-  (one that stalls close to a solution is not: the increment is cut back).
+  an attempt that wanders off is abandoned early and retried from the last state.
 - Safeguard: backtracking on the step length when a trial state is inadmissible
   (``J <= 0`` at a quadrature point, or a Gent material at its locking limit) or does
   not reduce the scaled residual.
 - Step control: the volume increment grows by ``growth`` after an easy step and is
-  halved after a failed one; below ``min_increment`` the run stops with a reason.
+  halved after a failed one; below ``min_increment`` a few persistent attempts with
+  larger increments are made (past a crease-like local instability, `_rescue`), and
+  if they fail the run stops with a reason.
 - Stops: curvature ``K = kappa/kappa_ref`` reaches ``curvature_stop``, the volume
   change reaches ``max_volume_change``, a Gent material nears its limit, ``max_steps``,
   or a failure. Each stop is recorded in `InflationResult.stop_reason`, never raised.
@@ -30,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -96,6 +97,12 @@ class InflationSettings:
         three iterations (0 disables this test): in its basin Newton gains far more,
         and near a local instability of the mesh (a crease at a chamber corner) it only
         oscillates, so a cut-back is cheaper.
+    rescue_increments, rescue_iterations : tuple of float, int
+        When the increment falls below ``min_increment``, these increments are tried
+        from the last converged state, each with ``rescue_iterations`` Newton
+        iterations and no stall test, before the run stops (see `_rescue`); an empty
+        tuple disables it. Rescued steps are counted in
+        ``InflationResult.timings['n_rescued_steps']``.
     newton : {'full', 'modified'}
         'full' (default): a fresh tangent and factorisation every iteration.
         'modified': keep the factors (across steps too) while the residual contracts
@@ -139,6 +146,8 @@ class InflationSettings:
     divergence_factor: float = 1e3
     stall_iterations: int = 4
     stall_reduction: float = 0.1
+    rescue_increments: tuple = (0.1, 0.2, 0.5, 1.0)
+    rescue_iterations: int = 30
     newton: str = "full"
     refresh_ratio: float = 0.1
     max_backtracks: int = 8
@@ -165,6 +174,10 @@ class InflationSettings:
         for name in ("easy_iterations", "easy_refreshes", "max_steps", "max_newton_iterations"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
+        if not all(isinstance(d, (int, float)) and d > 0 for d in self.rescue_increments):
+            raise ValueError("InflationSettings: `rescue_increments` must be positive numbers")
+        if not (isinstance(self.rescue_iterations, int) and self.rescue_iterations >= 1):
+            raise ValueError("InflationSettings: `rescue_iterations` must be an integer >= 1")
         if not 0.0 <= self.stall_reduction < 1.0:
             raise ValueError("InflationSettings: `stall_reduction` must lie in [0, 1)")
         if not self.residual_growth >= 1.0:
@@ -381,6 +394,38 @@ def _guarded(newton: _Newton, z, vt, v0):
         return False, z, None, 0, [], f"{type(exc).__name__}: {exc}"
 
 
+def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0):
+    """Last attempts before a continuation stops for a too small increment.
+
+    At a crease-like local instability Newton oscillates for any small increment, but
+    the equilibrium a little further on exists and Newton reaches it from the last
+    converged state when given enough iterations (on the coarse t = 4 mm actuator at
+    dV = 6.92: 14 iterations for an increment of 0.1; none converged within 8, nor with
+    a strictly decreasing residual). So each of ``rescue_increments`` is tried from
+    ``z0`` with ``rescue_iterations`` iterations and no stall test. The path inside
+    that increment is not traced (the curve is interpolated across it).
+
+    Returns (z, evaluation, iterations, residual history, dV) or None.
+    """
+    s = newton.s
+    persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
+                         stall_reduction=0.0)
+    its_total = 0
+    for d in s.rescue_increments:
+        dv = min(dv_prev + d, s.max_volume_change)
+        if dv <= dv_prev:
+            break
+        newton.s = persistent
+        try:
+            ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0)
+        finally:
+            newton.s = s
+        its_total += its
+        if ok:
+            return zn, ev, its_total, hist, dv
+    return None
+
+
 def _curvature(problem: MixedProblem, z: np.ndarray) -> float:
     edges = problem.tagged.edges
     if "bottom_edge" not in edges:
@@ -438,6 +483,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     history_z = [z.copy()]
     history_dv = [0.0]
     inc = s.initial_increment
+    n_rescued = 0
     reason, message = StopReason.MAX_STEPS, f"stopped after max_steps = {s.max_steps} steps"
     step = 0
     while step < s.max_steps:
@@ -452,14 +498,15 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         else:
             zp = z0
         ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
-        if not ok and zp is not z0 and not msg.startswith("stalled"):
-            # retry once from the last converged state, unless Newton got close and
-            # stalled there (a local instability, not a bad prediction)
+        if not ok and zp is not z0:  # retry once from the last converged state
             ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2
         if not ok:
             inc *= s.cutback
-            if inc < s.min_increment:
+            if inc >= s.min_increment:
+                continue
+            rescue = _rescue(newton, z0, dv_prev, lambda dv: v_model0 + (dv * scale) / factor, v_model0)
+            if rescue is None:
                 if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:
                     reason = StopReason.GENT_LIMIT
                     message = (f"Newton failed near the Gent limit ((I1bar-3)/Jm = {rec['gent'][-1]:.3f}) "
@@ -468,7 +515,9 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                     reason = StopReason.INCREMENT_TOO_SMALL
                     message = f"increment below min_increment at dV = {dv_prev:.4g}: {msg}"
                 break
-            continue
+            zn, ev, its, hist, dv_new = rescue
+            n_rescued += 1
+            inc = dv_new - dv_prev
         step += 1
         z = zn
         pc = float(z[pb.pc_index])
@@ -509,7 +558,8 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    tangent_assembly_s=newton.tangent_time_s, n_tangent_assembly=newton.n_tangent,
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
-                   newton_iterations=newton.n_iterations, linear_solver=solver.backend)
+                   newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
+                   linear_solver=solver.backend)
     return InflationResult(
         volume_change_m3=np.asarray(rec["dv"]) * scale,
         pressure_Pa=np.asarray(rec["p"]),
