@@ -61,3 +61,32 @@ def test_stop_reasons_are_results():
     r = _run("actuator_t4.0_half_coarse", 5.0, max_steps=1)
     assert not r.success and r.stop_reason == "max_steps"
     assert len(r.volume_change_m3) == 2
+
+
+@pytest.mark.parametrize("bad", [dict(stall_reduction=1.0), dict(stall_reduction=-0.1),
+                                 dict(rescue_increments=(0.1, -0.2)), dict(rescue_iterations=0)])
+def test_bad_continuation_settings_name_the_parameter(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        InflationSettings(**bad)
+
+
+def test_rescue_attempt_mechanics():
+    """`_rescue` tries its increments from the last state with the persistent settings,
+    restores the caller's settings, and reports failure as None."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver
+    from actuator_fe.solver import _Newton, _rescue
+
+    pb = MixedProblem(load_committed_mesh("actuator_t4.0_half_coarse"), MATERIALS)
+    z0 = pb.zero_state()
+    v0 = pb.cavity_volume(z0)
+    target = lambda dv: v0 + dv * V0_M3 / 2  # noqa: E731 - half model
+    s = InflationSettings(volume_scale_m3=V0_M3, rescue_increments=(0.05,), rescue_iterations=20)
+    newton = _Newton(pb, s, SymmetricSolver())
+    out = _rescue(newton, z0, 0.0, target, v0)
+    assert newton.s is s
+    assert out is not None and out[4] == pytest.approx(0.05)
+    assert abs(out[1].volume - target(0.05)) < 1e-6 * v0  # the residual tolerance on the volume
+    s1 = InflationSettings(volume_scale_m3=V0_M3, rescue_increments=(0.05,), rescue_iterations=1)
+    newton = _Newton(pb, s1, SymmetricSolver())
+    assert _rescue(newton, z0, 0.0, target, v0) is None and newton.s is s1
