@@ -1,6 +1,6 @@
 """Benchmark of the designer (not a test): fig5a and fig5e, wall time and quality.
 
-    python bench/bench_design.py [--library PATH] [--seeds 1 2 3] [--maps log linear]
+    python bench/bench_design.py [--library PATH] [--seeds 1 2 3] [--maps log linear] [--modes paper physical]
                                  [--targets fig5a fig5e] [--population 50]
 
 Prints, per run: target, xi map, seed, wall time (total and to convergence), generations
@@ -39,6 +39,8 @@ def main(argv=None) -> int:
     ap.add_argument("--library")
     ap.add_argument("--targets", nargs="*", default=["fig5a", "fig5e"])
     ap.add_argument("--maps", nargs="+", default=None, help="xi maps to run (default: the target's)")
+    ap.add_argument("--modes", nargs="+", default=None, choices=["paper", "physical"],
+                    help="design modes to run (default: the target's)")
     ap.add_argument("--seeds", nargs="+", type=int, default=None, help="default: the target's seed")
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--max-generations", type=int, default=None)
@@ -66,14 +68,14 @@ def main(argv=None) -> int:
     except OSError:
         pass
     print("wall_s/cpu_s: whole run; conv_*: up to the first generation within 1 % of the final Z")
-    print(f"{'target':7s} {'map':6s} {'seed':>4s} {'wall_s':>7s} {'cpu_s':>6s} {'conv_wall':>9s} "
+    print(f"{'target':7s} {'mode/map':8s} {'seed':>4s} {'wall_s':>7s} {'cpu_s':>6s} {'conv_wall':>9s} "
           f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s}  d_i")
     rows = []
     for name in args.targets:
         base = load_target(name)
-        for xi_map in (args.maps or [base.xi_map]):
+        for mode, xi_map in [(m, x) for m in (args.modes or [base.mode]) for x in (args.maps or [base.xi_map])]:
             for seed in (args.seeds or [base.seed]):
-                changes = {"xi_map": xi_map, "seed": seed}
+                changes = {"xi_map": xi_map, "seed": seed, "mode": mode}
                 if args.population:
                     changes["population"] = args.population
                 if args.max_generations:
@@ -86,8 +88,9 @@ def main(argv=None) -> int:
                 wall = time.perf_counter() - t0
                 o = d.optimisation
                 di = d.evaluation.terms[0].d[0]
-                rows.append((name, xi_map, seed, wall, o, d.evaluation.Z[0], di))
-                print(f"{name:7s} {xi_map:6s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
+                label = f"{mode[:4]}/{xi_map[:3]}"
+                rows.append((name, label, seed, wall, o, d.evaluation.Z[0], di))
+                print(f"{name:7s} {label:8s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
                       f"{o.converged_cpu_s:8.1f} {o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
                       f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f}  "
                       + " ".join(f"{v:.3f}" for v in di), flush=True)
@@ -96,7 +99,7 @@ def main(argv=None) -> int:
         keys = sorted({(r[0], r[1]) for r in rows})
         for name, xi_map in keys:
             sel = [r for r in rows if r[0] == name and r[1] == xi_map]
-            print(f"  {name:7s} {xi_map:6s}: Z = {np.mean([r[5] for r in sel]):.4f} "
+            print(f"  {name:7s} {xi_map:8s}: Z = {np.mean([r[5] for r in sel]):.4f} "
                   f"(min {np.min([r[5] for r in sel]):.4f}, max {np.max([r[5] for r in sel]):.4f}), "
                   f"generations to converge {np.mean([r[4].converged_generation for r in sel]):.0f}, "
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "

@@ -49,13 +49,28 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
         assert np.all(np.diff(K) < 0), (frac, K)
 
 
+#: Up to this dV the shipped library meets the 2 % leave-one-out target in P and K.
+LOO_TARGET_DV = 8.0
+
+
+def test_leave_one_out_error_within_target_up_to_moderate_volumes(lib):
+    """Each interior thickness predicted from its two neighbours (twice the library's
+    spacing) within 2 % of its range, over dV <= 8 (measured: P 0.78 %, K 1.45 %)."""
+    m = lib.dV <= LOO_TARGET_DV
+    errs = leave_one_out(lib.thickness_m, lib.dV[m], lib.P[:, m], lib.K[:, m])
+    print(f"\nleave-one-out over dV <= {LOO_TARGET_DV:g}: max P {max(e.P_rel for e in errs):.2%}, "
+          f"max K {max(e.K_rel for e in errs):.2%}")
+    assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on the shipped 8-thickness library (current solver, library preset): "
-    "K errs 4.51 % of its range at t = 2.214 mm (P 1.61 %); curvature is convex in t at "
-    "the thin end, so 8 thicknesses are too few there (issue 4 stays open)"))
+    "measured on the shipped 22-thickness library: over the full range K errs 4.37 % of "
+    "its range at t = 2.214 mm (P 1.08 %); not a spacing error (8 thicknesses gave 4.51 %) "
+    "but K(t) that is not smooth beyond dV ~ 8 (steps of -0.085, -0.076, -0.025, -0.054 "
+    "per 0.119 mm at dV = 10 around t = 2.2 mm), see library/README.md (issue 4 stays open)"))
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
-    spacing) within 2 % of its range."""
+    spacing) within 2 % of its range, over each curve's whole valid range."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
 
