@@ -90,7 +90,7 @@ class InflationSettings:
     max_newton_iterations : int
         Newton iterations (linear solves) per attempt before the step counts as failed
         (three times as many for modified Newton, whose iterations are cheap).
-    divergence_factor, stall_iterations : float, int
+    divergence_factor, stall_iterations, stall_reduction : float, int, float
         An attempt is abandoned when the scaled residual exceeds ``divergence_factor``
         times its initial value, or is still above it after ``stall_iterations``, or
         (from that iteration on) has not fallen by ``stall_reduction`` over the last
