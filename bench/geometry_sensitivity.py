@@ -5,7 +5,8 @@ gaps"). SPEC.md section 2 had to choose where Table S1 is inconsistent or silent
 bottom layer t_b = 2t of Elite Double, the walls t_w = 2t, the width w_c + 4t (Table S1's
 36-41 mm would be w = 2 w_c + 2t). This script inflates the actuator on one mesh preset
 with each decision changed alone and prints pressure and curvature at fixed volumes,
-so the note can say which decision could explain the deficit.
+so the note can say which decision could explain the deficit; ``elite_soft`` also
+checks how much the stiff layer's modulus matters.
 
     python bench/geometry_sensitivity.py [--thickness 4.0] [--preset coarse] [--max-dv 6]
 """
@@ -21,7 +22,7 @@ import numpy as np
 def _variant_class(name: str):
     from actuator_fe.geometry import ActuatorGeometry
 
-    if name == "spec":
+    if name in ("spec", "elite_soft"):
         return ActuatorGeometry
 
     class Variant(ActuatorGeometry):
@@ -47,13 +48,14 @@ VARIANTS = {
     "bottom_t": "Elite bottom layer t_b = t",
     "walls_t": "side and end walls t_w = t",
     "width_table_s1": "width 2 w_c + 2t (Table S1's 36-41 mm)",
+    "elite_soft": "SPEC geometry, Elite shear modulus / 10 (a material check, not a SPEC choice)",
 }
 
 
 def run_variant(name: str, thickness_mm: float, preset: str, max_dv: float) -> dict:
     from actuator_fe import geometry, meshing
     from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
-    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.materials import NeoHookean, ecoflex, elite_double
     from actuator_fe.solver import InflationSettings, inflate
 
     original = geometry.ActuatorGeometry
@@ -62,7 +64,10 @@ def run_variant(name: str, thickness_mm: float, preset: str, max_dv: float) -> d
         tagged = meshing.build_actuator_mesh(thickness_mm * 1e-3, preset=preset, half=True)
     finally:
         geometry.ActuatorGeometry = original
-    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()},
+    elite = elite_double()
+    if name == "elite_soft":
+        elite = NeoHookean.from_poisson_ratio(shear_modulus_Pa=elite.shear_modulus_Pa / 10, poisson_ratio=0.4998)
+    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite},
                 InflationSettings(volume_scale_m3=V0_M3, max_volume_change=max_dv))
     dv = r.volume_change_m3 / V0_M3
     return dict(dv=dv, P=r.pressure_Pa / G_PA, K=r.curvature_per_m / KAPPA_REF_PER_M, stop=r.stop_reason,
