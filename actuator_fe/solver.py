@@ -73,10 +73,10 @@ class InflationSettings:
         Increment factor after a step that took at most ``easy_iterations``.
     cutback : float
         Increment factor after a failed step.
-    easy_iterations, easy_refreshes : int
+    easy_iterations : int
         A step is easy (the increment grows) when it took at most this many Newton
-        iterations and tangent refreshes (factorisations); a step that took more than
-        twice either is hard (the increment shrinks by ``cutback``).
+        iterations; one that took more than twice as many is hard (the increment
+        shrinks by ``cutback``).
     curvature_stop : float
         Stop when ``K = kappa/kappa_ref`` reaches this (ignored without a bottom edge).
     reference_curvature_per_m : float
@@ -137,7 +137,6 @@ class InflationSettings:
     growth: float = 1.5
     cutback: float = 0.5
     easy_iterations: int = 8
-    easy_refreshes: int = 2
     curvature_stop: float = 2.0
     reference_curvature_per_m: float = REFERENCE_CURVATURE_PER_M
     max_steps: int = 400
@@ -171,7 +170,7 @@ class InflationSettings:
             raise ValueError(f"InflationSettings: `growth` must be >= 1, got {self.growth!r}")
         if not 0.0 < self.cutback < 1.0:
             raise ValueError(f"InflationSettings: `cutback` must lie in (0, 1), got {self.cutback!r}")
-        for name in ("easy_iterations", "easy_refreshes", "max_steps", "max_newton_iterations"):
+        for name in ("easy_iterations", "max_steps", "max_newton_iterations"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
         if not all(isinstance(d, (int, float)) and d > 0 for d in self.rescue_increments):
@@ -287,7 +286,6 @@ class _Newton:
         self.tangent_time_s = 0.0
         self.n_tangent = 0
         self.have_factors = False
-        self.step_refreshes = 0
         self.n_iterations = 0
         pb = problem
         self.is_u = pb.free < pb.n_u
@@ -333,7 +331,6 @@ class _Newton:
         if rn < s.residual_tol:
             return True, z, ev, 0, history, ""
         refresh = not (modified and self.have_factors)
-        self.step_refreshes = 0
         max_its = s.max_newton_iterations * (3 if modified else 1)  # modified iterations are cheap
         for it in range(1, max_its + 1):
             fresh = False
@@ -548,9 +545,9 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         if dv_new >= s.max_volume_change * (1 - 1e-12):
             reason, message = StopReason.MAX_VOLUME, f"dV = {dv_new:.4g} reached max_volume_change"
             break
-        if newton.step_refreshes <= s.easy_refreshes and its <= s.easy_iterations:
+        if its <= s.easy_iterations:
             inc = min(inc * s.growth, s.max_increment)
-        elif newton.step_refreshes > 2 * s.easy_refreshes or its > 2 * s.easy_iterations:
+        elif its > 2 * s.easy_iterations:
             inc = max(inc * s.cutback, s.min_increment)  # a hard step: take smaller ones
     solver.release()
     n = len(rec["dv"])
