@@ -312,16 +312,17 @@ class _Newton:
                          + float(np.sum((r[self.is_p] / self.solid_volume) ** 2))
                          + float(np.sum((r[self.is_c] / v0) ** 2)))
 
-    def run(self, z, vt, v0):
+    def run(self, z, vt, v0, settings: InflationSettings | None = None):
         """Iterate from ``z`` to the target volume ``vt``; returns (ok, z, ev, its, history, msg).
 
         Full Newton assembles and factors the tangent at every iteration. Modified
         Newton keeps the last factors (also across steps) while the scaled residual
         contracts by at least ``refresh_ratio`` per iteration, and refreshes them
         otherwise (a re-solve costs a few percent of a factorisation, FE-NOTES.md).
-        Trial states of the line search need only the residual.
+        Trial states of the line search need only the residual. ``settings``
+        overrides the solver's own for this attempt (the rescue's persistent ones).
         """
-        s, pb = self.s, self.pb
+        s, pb = settings or self.s, self.pb
         modified = s.newton == "modified"
         ev = self.evaluate(z, vt, tangent=False)
         if not ev.admissible:
@@ -382,10 +383,10 @@ class _Newton:
         return False, z, ev, max_its, history, "no convergence in max_newton_iterations"
 
 
-def _guarded(newton: _Newton, z, vt, v0):
+def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = None):
     """`_Newton.run`, with any numerical exception turned into a failed attempt."""
     try:
-        return newton.run(z, vt, v0)
+        return newton.run(z, vt, v0, settings)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, MemoryError) as exc:
         newton.have_factors = False
         return False, z, None, 0, [], f"{type(exc).__name__}: {exc}"
@@ -412,11 +413,7 @@ def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0):
         dv = min(dv_prev + d, s.max_volume_change)
         if dv <= dv_prev:
             break
-        newton.s = persistent
-        try:
-            ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0)
-        finally:
-            newton.s = s
+        ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0, persistent)
         its_total += its
         if ok:
             return zn, ev, its_total, hist, dv
@@ -473,6 +470,10 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     kref = s.reference_curvature_per_m
     k_stop_active = "bottom_edge" in tagged_mesh.edges
 
+    def target_volume(dv: float) -> float:
+        """Modelled cavity volume [m^3] at the normalised (full-model) volume change dv."""
+        return v_model0 + dv * scale / factor
+
     rec = dict(dv=[0.0], p=[0.0], kappa=[_curvature(pb, z) if k_stop_active else float("nan")],
                its=[0], res=[0.0], vol=[factor * v_model0], gent=[0.0], hist=[np.zeros(0)])
     if on_step is not None:
@@ -486,7 +487,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     while step < s.max_steps:
         dv_prev = history_dv[-1]
         dv_new = min(dv_prev + inc, s.max_volume_change)
-        vt = (v_model0 + (dv_new * scale) / factor)
+        vt = target_volume(dv_new)
         # predictor
         z0 = history_z[-1]
         if s.predictor == "secant" and len(history_z) >= 2:
@@ -502,7 +503,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
             inc *= s.cutback
             if inc >= s.min_increment:
                 continue
-            rescue = _rescue(newton, z0, dv_prev, lambda dv: v_model0 + (dv * scale) / factor, v_model0)
+            rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0)
             if rescue is None:
                 if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:
                     reason = StopReason.GENT_LIMIT
