@@ -26,6 +26,12 @@ except ImportError:  # pragma: no cover - numba is a dependency of the FE extra 
 
 HAVE_NUMBA = numba is not None
 
+if numba is not None:
+    from actuator_fe.materials import cofactor_into
+
+    #: The cofactor formula of `actuator_fe.materials`, compiled for the kernels below.
+    _cofactor_into = numba.njit(cache=True, inline="always")(cofactor_into)
+
 
 def _stiffness_uu_numpy(Aw, grads):
     T = np.einsum("cJdLeq,mLeq->cJdmeq", Aw, grads)
@@ -109,15 +115,7 @@ if numba is not None:
             K[:, :] = 0.0
             for q in range(Q):
                 f = F[:, :, e, q]
-                cof[0, 0] = f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]
-                cof[0, 1] = f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]
-                cof[0, 2] = f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]
-                cof[1, 0] = f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]
-                cof[1, 1] = f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]
-                cof[1, 2] = f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]
-                cof[2, 0] = f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]
-                cof[2, 1] = f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]
-                cof[2, 2] = f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]
+                _cofactor_into(f, cof)
                 J = f[0, 0] * cof[0, 0] + f[0, 1] * cof[0, 1] + f[0, 2] * cof[0, 2]
                 I1 = 0.0
                 for i in range(3):
@@ -245,15 +243,7 @@ if numba is not None:
                         for n in range(nb):
                             s += nodal_u[n, i, f] * grads[n, J, f, q]
                         F[i, J] = s + (1.0 if i == J else 0.0)
-                cof[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
-                cof[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
-                cof[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
-                cof[1, 0] = F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]
-                cof[1, 1] = F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]
-                cof[1, 2] = F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]
-                cof[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
-                cof[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
-                cof[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+                _cofactor_into(F, cof)
                 N0 = normals[0, f, q]
                 N1 = normals[1, f, q]
                 N2 = normals[2, f, q]

@@ -140,9 +140,12 @@ def determinant(F: np.ndarray) -> np.ndarray:
             + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
 
 
-def cofactor(F: np.ndarray) -> np.ndarray:
-    """Cofactor ``J F^-T`` (polynomial in F, defined for any F); shape ``(3, 3, ...)``."""
-    C = np.empty_like(F)
+def cofactor_into(F, C) -> None:
+    """Write the cofactor ``J F^-T`` of ``F`` into ``C`` (same shape ``(3, 3, ...)``).
+
+    Plain indexing only, so `actuator_fe.kernels` compiles this same function for its
+    per-quadrature-point loops.
+    """
     C[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
     C[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
     C[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
@@ -152,6 +155,12 @@ def cofactor(F: np.ndarray) -> np.ndarray:
     C[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
     C[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
     C[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+
+
+def cofactor(F: np.ndarray) -> np.ndarray:
+    """Cofactor ``J F^-T`` (polynomial in F, defined for any F); shape ``(3, 3, ...)``."""
+    C = np.empty_like(F)
+    cofactor_into(F, C)
     return C
 
 
