@@ -364,7 +364,7 @@ def _box_field(gmsh, lo_mm, hi_mm, size_in, size_out):
 
 
 def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse", half: bool = True,
-                        path: str | Path | None = None, seed: int = 0) -> TaggedMesh:
+                        path: str | Path | None = None, seed: int = 0, geometry=None) -> TaggedMesh:
     """Tetrahedral mesh of the PneuNet actuator for one top-layer thickness.
 
     Parameters
@@ -381,6 +381,10 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         Also write the mesh there (``.msh`` plus a ``.json`` sidecar).
     seed : int
         gmsh's random seed.
+    geometry : actuator_fe.geometry.ActuatorGeometry, optional
+        The actuator's dimensions (default: ``ActuatorGeometry(thickness_m=thickness_m)``,
+        SPEC.md's); a subclass overriding derived lengths meshes a variant of the
+        design. Its thickness must equal ``thickness_m``.
 
     Returns
     -------
@@ -393,14 +397,17 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
     Raises
     ------
     actuator_fe.geometry.GeometryError
-        If the thickness is out of range.
+        If the thickness is out of range or differs from ``geometry``'s.
     MeshingError
         If gmsh fails or the meshed cavity or material volumes differ from the exact
         ones by more than `VOLUME_RTOL` (relative).
     """
-    from actuator_fe.geometry import ActuatorGeometry
+    from actuator_fe.geometry import ActuatorGeometry, GeometryError
 
-    geo = ActuatorGeometry(thickness_m=thickness_m)
+    geo = ActuatorGeometry(thickness_m=thickness_m) if geometry is None else geometry
+    if geo.thickness_m != thickness_m:
+        raise GeometryError(f"build_actuator_mesh: geometry.thickness_m = {geo.thickness_m!r} "
+                         f"differs from thickness_m = {thickness_m!r}")
     sizes = get_preset(preset)
     s = 1.0 / _MM  # metres -> mm for the CAD model
     L, W2, H, zb = geo.length_m * s, geo.width_m / 2 * s, geo.height_m * s, geo.bottom_thickness_m * s

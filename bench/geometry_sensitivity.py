@@ -53,20 +53,17 @@ VARIANTS = {
 
 
 def run_variant(name: str, thickness_mm: float, preset: str, max_dv: float) -> dict:
-    from actuator_fe import geometry, meshing
     from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
-    from actuator_fe.materials import NeoHookean, ecoflex, elite_double
+    from actuator_fe.materials import ELITE_POISSON_RATIO, NeoHookean, ecoflex, elite_double
+    from actuator_fe.meshing import build_actuator_mesh
     from actuator_fe.solver import InflationSettings, inflate
 
-    original = geometry.ActuatorGeometry
-    geometry.ActuatorGeometry = _variant_class(name)  # the mesher imports it from there
-    try:
-        tagged = meshing.build_actuator_mesh(thickness_mm * 1e-3, preset=preset, half=True)
-    finally:
-        geometry.ActuatorGeometry = original
+    geo = _variant_class(name)(thickness_m=thickness_mm * 1e-3)
+    tagged = build_actuator_mesh(geo.thickness_m, preset=preset, half=True, geometry=geo)
     elite = elite_double()
     if name == "elite_soft":
-        elite = NeoHookean.from_poisson_ratio(shear_modulus_Pa=elite.shear_modulus_Pa / 10, poisson_ratio=0.4998)
+        elite = NeoHookean.from_poisson_ratio(shear_modulus_Pa=elite.shear_modulus_Pa / 10, 
+                                                poisson_ratio=ELITE_POISSON_RATIO)
     r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite},
                 InflationSettings(volume_scale_m3=V0_M3, max_volume_change=max_dv))
     dv = r.volume_change_m3 / V0_M3

@@ -160,6 +160,26 @@ def test_full_model_is_twice_the_half_model(meshing, tmp_path):
     assert np.abs(full.mesh.p[1, e]).max() < 1e-15 and len(e) > 5
 
 
+def test_a_variant_geometry_is_meshed_as_given(meshing):
+    """A geometry subclass (here thinner walls) is meshed with its own dimensions, and
+    the builder's exact-volume check uses them."""
+    from actuator_fe.geometry import ActuatorGeometry
+
+    class ThinWalls(ActuatorGeometry):
+        @property
+        def wall_thickness_m(self):
+            return self.thickness_m
+
+    geo = ThinWalls(thickness_m=4.0 * MM)
+    tagged = meshing.build_actuator_mesh(geo.thickness_m, "coarse", geometry=geo)
+    spec = ActuatorGeometry(thickness_m=4.0 * MM)
+    assert np.ptp(tagged.mesh.p[1]) == pytest.approx(geo.width_m / 2, rel=1e-12)
+    assert geo.width_m < spec.width_m and geo.cavity_volume() > spec.cavity_volume()
+    assert tagged.meta["cavity_volume_mesh_m3"] == pytest.approx(geo.cavity_volume(half=True), rel=1e-9)
+    with pytest.raises(GeometryError, match="differs"):
+        meshing.build_actuator_mesh(3.0 * MM, "coarse", geometry=geo)
+
+
 def test_msh_round_trip(meshing, tmp_path):
     path = tmp_path / "a.msh"
     built = meshing.build_actuator_mesh(2.9 * MM, "coarse", path=path)
