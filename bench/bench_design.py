@@ -97,9 +97,9 @@ def main(argv=None) -> int:
     if len(rows) > 1:
         print("\nmeans over seeds:")
         keys = sorted({(r[0], r[1]) for r in rows})
-        for name, xi_map in keys:
-            sel = [r for r in rows if r[0] == name and r[1] == xi_map]
-            print(f"  {name:7s} {xi_map:8s}: Z = {np.mean([r[5] for r in sel]):.4f} "
+        for name, label in keys:
+            sel = [r for r in rows if r[0] == name and r[1] == label]
+            print(f"  {name:7s} {label:8s}: Z = {np.mean([r[5] for r in sel]):.4f} "
                   f"(min {np.min([r[5] for r in sel]):.4f}, max {np.max([r[5] for r in sel]):.4f}), "
                   f"generations to converge {np.mean([r[4].converged_generation for r in sel]):.0f}, "
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
