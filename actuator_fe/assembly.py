@@ -293,6 +293,7 @@ class MixedProblem:
             if not np.all(J > 0):
                 admissible = False
                 break
+            i1bar = None  # I1bar, computed once when the Gent check or the fused tangent needs it
             if isinstance(part.material, Gent):
                 i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
                 frac = float(np.max(i1bar - 3.0)) / part.material.locking_parameter
@@ -309,7 +310,8 @@ class MixedProblem:
             R += np.bincount(part.udofs.ravel(), weights=ru.ravel(), minlength=self.n_total)
             R += np.bincount(part.pdofs.ravel(), weights=rp.ravel(), minlength=self.n_total)
             if fused:
-                i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
+                if i1bar is None:
+                    i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
                 _, d1, d2 = part.material.energy_derivatives(i1bar)
                 kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
                 mats += [kuu, kup.reshape(-1, 30 * 4), part.kpp[:, self._iu4, self._ju4]]
