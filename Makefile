@@ -15,6 +15,7 @@ THICKNESSES ?=
 COUNT  ?=
 WORKERS ?=
 SCHEDULER ?=
+MAX_DV ?=
 LIBRARY ?= library/actuators.h5
 # Pass a library to the design/simulate stages only when LIBRARY is given explicitly.
 LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--library $(LIBRARY))
@@ -44,10 +45,11 @@ test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine 
 meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 	$(PY) -m actuator_fe meshes --out meshes
 
-library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER)
+library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV)
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
-	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
+	  $(if $(MAX_DV),--max-dv $(MAX_DV))
 
 design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/
 	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG)

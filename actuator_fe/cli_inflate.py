@@ -47,7 +47,7 @@ def add_arguments(parser) -> None:
     half.add_argument("--full", dest="half", action="store_false", help="full model")
     parser.add_argument("--vtu", action="store_true", help="also write ParaView .vtu files per step and a .pvd")
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
-                        help="largest normalised volume change dv/v0 (default: the solver's)")
+                        help="largest normalised volume change dv/v0 (default: none below the Gent limit; the solver guards at 60)")
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -13,7 +13,7 @@ HELP = ("Build the actuator response library (FE inflation per top-layer thickne
 
 
 def add_arguments(parser) -> None:
-    from .build import DEFAULT_COUNT, DEFAULT_PRESET
+    from .build import DEFAULT_COUNT, DEFAULT_PRESET, LIBRARY_MAX_DV
     from .library import DEFAULT_GRID_POINTS
 
     parser.add_argument("--mesh", default=DEFAULT_PRESET, metavar="PRESET",
@@ -34,6 +34,9 @@ def add_arguments(parser) -> None:
                         help="run the tasks on a Dask distributed cluster at ADDR (tcp://host:port)")
     parser.add_argument("--parts", default=None, metavar="DIR",
                         help="folder of the per-thickness part files (default: <out folder>/.parts)")
+    parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
+                        help="largest normalised volume change dv/v0 of each curve "
+                             f"(default {LIBRARY_MAX_DV:g}; the Gent limit comes at 25-34)")
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
@@ -62,6 +65,8 @@ def run(args) -> int:
         raise UsageError(f"--workers must be >= 0 (got {args.workers})")
     if args.threads is not None and args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
+    if args.max_dv is not None and not (args.max_dv > 0):
+        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
     out = Path(args.out)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
@@ -73,8 +78,11 @@ def run(args) -> int:
                                    key=None if args.from_parts == "auto" else args.from_parts,
                                    thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
         else:
+            from .build import library_settings
+
+            settings = None if args.max_dv is None else library_settings(max_volume_change=args.max_dv)
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
-                              source=args.source, parts_dir=args.parts, n_grid=args.grid,
+                              source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,
                               command=_command_line())
         report = run_build(plan, workers=0 if args.from_parts else args.workers, threads=args.threads,
                            scheduler=None if args.from_parts else args.scheduler,

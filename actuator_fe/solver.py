@@ -66,7 +66,10 @@ class InflationSettings:
     Parameters
     ----------
     max_volume_change : float
-        Largest normalised volume change ``dV``; stops there.
+        Largest normalised volume change ``dV``; stops there. The default (60) is a
+        guard beyond the physical stops: on the coarse actuators the continuation ends
+        at the Gent limit at dV = 25.1 (t = 1.5 mm), 34.4 (2.9 mm) and 32.4 (4 mm). The
+        library build caps it lower (`actuator_fe.build.LIBRARY_MAX_DV`).
     initial_increment, min_increment, max_increment : float
         Normalised volume increments of the continuation.
     growth : float
@@ -130,7 +133,7 @@ class InflationSettings:
         Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
     """
 
-    max_volume_change: float = 20.0
+    max_volume_change: float = 60.0
     initial_increment: float = 0.05
     min_increment: float = 2e-3
     max_increment: float = 0.5
