@@ -246,21 +246,16 @@ def geometry_config() -> dict[str, Any]:
             "model": "half model (symmetry plane y = 0), volume change of the full actuator"}
 
 
-#: Largest dV of a library build. The solver alone continues to the Gent limit (dV =
-#: 25-34 on the coarse actuators), but that cost 1.7-3.0 times the time of a curve to
-#: dV = 20 (coarse t = 1.5 / 2.9 / 4 mm: 155 / 253 / 252 s against 94 / 89 / 85 s), i.e. a
-#: default build of about 1.5 h instead of 37 min; ``--max-dv`` raises it.
-LIBRARY_MAX_DV = 20.0
-
-
 def library_settings(**overrides):
-    """The solver settings of a library build: the solver's defaults, with volumes
-    normalised by the library's v0 (so every thickness steps through the same dV) and
-    the volume capped at `LIBRARY_MAX_DV`."""
+    """The solver settings of a library build: the solver's defaults (each curve goes on
+    to K = 2, the Gent limit or a failure), with volumes normalised by the library's v0
+    so that every thickness steps through the same dV. A curve to the Gent limit costs
+    1.7-3.0 times one to dV = 20 (coarse t = 1.5 / 2.9 / 4 mm: 155 / 253 / 252 s against
+    94 / 89 / 85 s); ``max_volume_change`` (``--max-dv``) caps it."""
     from .constants import V0_M3
     from .solver import InflationSettings
 
-    return InflationSettings(**{"volume_scale_m3": V0_M3, "max_volume_change": LIBRARY_MAX_DV, **overrides})
+    return InflationSettings(**{"volume_scale_m3": V0_M3, **overrides})
 
 
 def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:

@@ -13,7 +13,7 @@ HELP = ("Build the actuator response library (FE inflation per top-layer thickne
 
 
 def add_arguments(parser) -> None:
-    from .build import DEFAULT_COUNT, DEFAULT_PRESET, LIBRARY_MAX_DV
+    from .build import DEFAULT_COUNT, DEFAULT_PRESET
     from .library import DEFAULT_GRID_POINTS
 
     parser.add_argument("--mesh", default=DEFAULT_PRESET, metavar="PRESET",
@@ -36,7 +36,7 @@ def add_arguments(parser) -> None:
                         help="folder of the per-thickness part files (default: <out folder>/.parts)")
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of each curve "
-                             f"(default {LIBRARY_MAX_DV:g}; the Gent limit comes at 25-34)")
+                             "(default: none, each curve goes on to K = 2 or the Gent limit)")
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",

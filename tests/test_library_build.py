@@ -257,17 +257,16 @@ def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
     assert msg in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_library_caps_the_volume_below_the_solver_default(tmp_path):
-    """The solver continues to a physical stop; a library build stops at LIBRARY_MAX_DV
-    unless told otherwise, and the cap is part of the configuration's fingerprint."""
+def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
+    """A library build goes as far as the solver (to K = 2 or the Gent limit) unless
+    capped, and the cap is part of the configuration's fingerprint."""
     from actuator_fe.solver import InflationSettings
 
-    assert InflationSettings().max_volume_change > B.LIBRARY_MAX_DV
-    capped = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse")
-    assert capped.config["solver"]["max_volume_change"] == B.LIBRARY_MAX_DV
-    longer = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse",
-                          settings=B.library_settings(max_volume_change=30.0))
-    assert longer.config["solver"]["max_volume_change"] == 30.0 and longer.key != capped.key
+    full = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse")
+    assert full.config["solver"]["max_volume_change"] == InflationSettings().max_volume_change
+    capped = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse",
+                          settings=B.library_settings(max_volume_change=20.0))
+    assert capped.config["solver"]["max_volume_change"] == 20.0 and capped.key != full.key
 
 
 def test_cli_synthetic_build_with_figures(tmp_path):
