@@ -55,7 +55,7 @@ LOO_TARGET_DV = 8.0
 
 def test_leave_one_out_error_within_target_up_to_moderate_volumes(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
-    spacing) within 2 % of its range, over dV <= 8 (measured: P 0.78 %, K 1.45 %)."""
+    spacing) within 2 % of its range, over dV <= 8 (measured: P 0.78 %, K 1.44 %)."""
     m = lib.dV <= LOO_TARGET_DV
     errs = leave_one_out(lib.thickness_m, lib.dV[m], lib.P[:, m], lib.K[:, m])
     print(f"\nleave-one-out over dV <= {LOO_TARGET_DV:g}: max P {max(e.P_rel for e in errs):.2%}, "
@@ -64,10 +64,10 @@ def test_leave_one_out_error_within_target_up_to_moderate_volumes(lib):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on the shipped 22-thickness library: over the full range K errs 4.37 % of "
-    "its range at t = 2.214 mm (P 1.08 %); not a spacing error (8 thicknesses gave 4.51 %) "
-    "but K(t) that is not smooth beyond dV ~ 8 (steps of -0.085, -0.076, -0.025, -0.054 "
-    "per 0.119 mm at dV = 10 around t = 2.2 mm), see library/README.md (issue 4 stays open)"))
+    "measured on the shipped 22-thickness library (built to the Gent limit): over the full "
+    "range K errs 4.37 % of its range at t = 2.214 mm (P 1.16 %); not a spacing error "
+    "(8 thicknesses gave 4.51 %) but K(t) that is not smooth beyond dV ~ 8 around "
+    "t = 2.2 mm, see library/README.md (issue 4 stays open)"))
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
     spacing) within 2 % of its range, over each curve's whole valid range."""
