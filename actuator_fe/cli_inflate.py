@@ -78,16 +78,13 @@ def _check_args(args) -> None:
 
 def _load_mesh(args):
     """The committed mesh when one matches (no gmsh needed), else build it with gmsh."""
-    from actuator_fe import mesh_io
-
     if args.mesh.endswith(".msh"):
-        return mesh_io.read_msh(args.mesh)
-    name = f"actuator_t{args.thickness:.1f}_{'half' if args.half else 'full'}_{args.mesh}"
-    if name in mesh_io.committed_mesh_names() and abs(round(args.thickness, 1) - args.thickness) < 1e-12:
-        return mesh_io.load_committed_mesh(name)
-    from actuator_fe.meshing import build_actuator_mesh
+        from actuator_fe.mesh_io import read_msh
 
-    return build_actuator_mesh(args.thickness * 1e-3, preset=args.mesh, half=args.half)
+        return read_msh(args.mesh)
+    from actuator_fe.meshing import actuator_mesh
+
+    return actuator_mesh(args.thickness, preset=args.mesh, half=args.half)
 
 
 def _progress_bar(k_stop: float, enabled: bool):

@@ -520,6 +520,17 @@ def _actuator_spec(t_mm: float, half: bool, preset: str) -> MeshSpec:
                     params={"thickness_m": t_mm * _MM, "preset": preset, "half": half})
 
 
+def actuator_mesh(thickness_mm: float, preset: str = "coarse", half: bool = True) -> TaggedMesh:
+    """The actuator's mesh: the committed one of ``meshes/`` when there is one for this
+    thickness, preset and model (read without gmsh), otherwise meshed with gmsh."""
+    from actuator_fe import mesh_io
+
+    spec = _actuator_spec(thickness_mm, half, preset)
+    if spec.name in mesh_io.committed_mesh_names():
+        return mesh_io.load_committed_mesh(spec.name)
+    return spec.build()
+
+
 def _shell_spec(ratio: float, level: int) -> MeshSpec:
     A = 10.0 * _MM  # the closed form is scale-free; a radius of the actuator's scale
     B = ratio * A

@@ -20,19 +20,13 @@ import time
 
 
 def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str) -> dict:
-    from actuator_fe import mesh_io
     from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
     from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.meshing import actuator_mesh
     from actuator_fe.solver import InflationSettings, inflate
 
     t0 = time.perf_counter()
-    name = f"actuator_t{thickness_mm:.1f}_half_{preset}"
-    if name in mesh_io.committed_mesh_names():
-        tagged = mesh_io.load_committed_mesh(name)
-    else:
-        from actuator_fe.meshing import build_actuator_mesh
-
-        tagged = build_actuator_mesh(thickness_mm * 1e-3, preset=preset, half=True)
+    tagged = actuator_mesh(thickness_mm, preset=preset, half=True)
     t_mesh = time.perf_counter() - t0
     kw = dict(volume_scale_m3=V0_M3, newton=newton)
     if max_dv is not None:

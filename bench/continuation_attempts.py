@@ -32,17 +32,12 @@ def main(argv=None) -> int:
 
     from actuator_fe import build
     build.limit_threads(args.threads)
-    from actuator_fe import mesh_io
     from actuator_fe import solver as S
     from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
     from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.meshing import actuator_mesh
 
-    name = f"actuator_t{args.thickness:.1f}_half_{args.preset}"
-    if name in mesh_io.committed_mesh_names():
-        tagged = mesh_io.load_committed_mesh(name)
-    else:
-        from actuator_fe.meshing import build_actuator_mesh
-        tagged = build_actuator_mesh(args.thickness * 1e-3, preset=args.preset, half=True)
+    tagged = actuator_mesh(args.thickness, preset=args.preset, half=True)
 
     log = []  # (converged, iterations, target volume [m^3], seconds, message, rescue)
     plain_run = S._Newton.run

@@ -69,6 +69,19 @@ def test_committed_meshes_are_all_present():
     assert committed_mesh_names() == sorted(spec.name for spec in COMMITTED_MESHES)
 
 
+def test_actuator_mesh_reads_the_committed_one_and_meshes_the_others(monkeypatch):
+    from actuator_fe import meshing
+    from actuator_fe.mesh_io import load_committed_mesh
+
+    m = meshing.actuator_mesh(4.0, "coarse", half=False)
+    ref = load_committed_mesh("actuator_t4.0_full_coarse")
+    assert np.array_equal(m.mesh.p, ref.mesh.p) and np.array_equal(m.mesh.t, ref.mesh.t)
+    built = []
+    monkeypatch.setattr(meshing.MeshSpec, "build", lambda self, path=None: built.append(self.params))
+    meshing.actuator_mesh(2.95, "coarse")  # no committed mesh: gmsh (stubbed here)
+    assert built == [{"thickness_m": pytest.approx(2.95e-3), "preset": "coarse", "half": True}]
+
+
 @pytest.mark.parametrize("name,t_mm,half", [("actuator_t1.5_half_coarse", 1.5, True),
                                             ("actuator_t2.9_half_coarse", 2.9, True),
                                             ("actuator_t4.0_half_coarse", 4.0, True),
