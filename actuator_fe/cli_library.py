@@ -55,7 +55,7 @@ def _command_line() -> str:
 
 
 def run(args) -> int:
-    from .build import BuildError, plan_build, run_build, summary_table
+    from .build import BuildError, library_settings, plan_build, run_build, summary_table
 
     if args.thickness is not None:
         thicknesses = [t * 1e-3 for t in args.thickness]
@@ -78,8 +78,6 @@ def run(args) -> int:
                                    key=None if args.from_parts == "auto" else args.from_parts,
                                    thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
         else:
-            from .build import library_settings
-
             settings = None if args.max_dv is None else library_settings(max_volume_change=args.max_dv)
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,
