@@ -280,7 +280,7 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     if preset not in presets:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
     settings = library_settings() if settings is None else settings
-    mesh = {k: v for k, v in _jsonable(presets[preset]).items() if k != "description"}
+    mesh = _jsonable(presets[preset].parameters())
     return {"kind": "fe", "preset": preset, "mesh": mesh,
             "solver": _jsonable(settings),
             "materials": {"ecoflex": _material_config(materials.ecoflex()),

@@ -222,3 +222,49 @@ class ActuatorGeometry:
                 "channel_height_m": self.channel_height_m,
                 "n_chambers": int(self.n_chambers),
                 "cavity_volume_full_m3": self.cavity_volume(half=False)}
+
+
+# --- a mesh of one thickness mapped onto another ---------------------------------------
+def box_breakpoints(geo: ActuatorGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The distinct x, y and z coordinates of the half model's box faces [m].
+
+    Every boundary and interface of the actuator (outer faces, the Elite/Ecoflex
+    interface, the cavity's faces) lies in a plane x, y or z = one of these values.
+    """
+    boxes = [geo.elite_box(half=True), geo.ecoflex_box(half=True), *geo.cavity_boxes(half=True)]
+    axes = []
+    for axis in range(3):
+        values = np.unique(np.round([c for b in boxes for c in (b.lo[axis], b.hi[axis])], 12))
+        axes.append(values)
+    return tuple(axes)
+
+
+def morph_points(points: np.ndarray, source: ActuatorGeometry, target: ActuatorGeometry) -> np.ndarray:
+    """Map the nodes of a half-model mesh of ``source`` onto the geometry of ``target``.
+
+    Each coordinate is mapped on its own, piecewise linearly between the two
+    geometries' `box_breakpoints`, so every box face of ``source`` lands on the same
+    face of ``target`` and every facet in it stays in it: the mapped mesh fills the
+    target's boxes exactly, with the source's topology. Meshes of every thickness
+    mapped from one reference mesh therefore differ smoothly in t, with no jumps from
+    element counts that change with t (the remeshing noise of a library in t).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Node coordinates of the half model (y >= 0) of ``source`` [m].
+    source, target : ActuatorGeometry
+
+    Raises
+    ------
+    GeometryError
+        If the two geometries' breakpoints do not correspond one to one.
+    """
+    points = np.asarray(points, dtype=float)
+    out = np.empty_like(points)
+    for axis, (src, dst) in enumerate(zip(box_breakpoints(source), box_breakpoints(target))):
+        if src.shape != dst.shape or np.any(np.diff(dst) <= 0):
+            raise GeometryError(f"morph_points: the box faces along axis {axis} of the two geometries "
+                                f"do not correspond ({len(src)} against {len(dst)})")
+        out[:, axis] = np.interp(points[:, axis], src, dst)
+    return out

@@ -13,6 +13,7 @@ sidecar holding ``symmetry`` and ``meta``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -296,6 +297,11 @@ class MeshPreset:
         Size in a box around every channel (channels are 3 x 1.875 mm).
     description : str
         What the preset is for.
+    reference_thickness_m : float or None
+        None: mesh every thickness on its own. A thickness [m]: mesh the actuator of
+        that thickness (with these sizes) and map its nodes onto the requested one
+        (`actuator_fe.geometry.morph_points`), so that all thicknesses share one
+        topology and the response varies smoothly with t.
     """
 
     size_m: float
@@ -304,11 +310,23 @@ class MeshPreset:
     chamber_region_size_m: float
     channel_size_m: float
     description: str = ""
+    reference_thickness_m: float | None = None
 
     def __post_init__(self):
         for name in ("size_m", "top_layer_size_m", "top_layer_elements", "chamber_region_size_m", "channel_size_m"):
             if not getattr(self, name) > 0:
                 raise MeshParameterError(f"{name} must be positive (got {getattr(self, name)!r})")
+        ref = self.reference_thickness_m
+        if ref is not None and not (isinstance(ref, (int, float)) and 1.5e-3 - 1e-12 <= ref <= 4.0e-3 + 1e-12):
+            raise MeshParameterError(f"reference_thickness_m must be None or in [1.5, 4.0] mm (got {ref!r})")
+
+    def parameters(self) -> dict:
+        """The sizes as a plain dict (for metadata and fingerprints): no description,
+        and no reference thickness when there is none (so older keys stay valid)."""
+        out = {k: v for k, v in vars(self).items() if k != "description"}
+        if out["reference_thickness_m"] is None:
+            del out["reference_thickness_m"]
+        return out
 
 
 def preset_family(size_m: float, top_layer_elements: float, description: str = "") -> MeshPreset:
@@ -409,6 +427,9 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         raise GeometryError(f"build_actuator_mesh: geometry.thickness_m = {geo.thickness_m!r} "
                          f"differs from thickness_m = {thickness_m!r}")
     sizes = get_preset(preset)
+    target = geo
+    if sizes.reference_thickness_m is not None:  # mesh the reference, map it onto `target`
+        geo = dataclasses.replace(geo, thickness_m=float(sizes.reference_thickness_m))
     s = 1.0 / _MM  # metres -> mm for the CAD model
     L, W2, H, zb = geo.length_m * s, geo.width_m / 2 * s, geo.height_m * s, geo.bottom_thickness_m * s
     with _gmsh_session("pneunet") as gmsh:
@@ -467,16 +488,20 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         _set_uniform_size(gmsh, sizes.size_m * s, min_factor=0.0)
         _generate(gmsh, seed=seed)
         arrays = _model_arrays(gmsh)
+        quality = _quality(gmsh)
+        if target is not geo:
+            arrays, quality = _morphed(arrays, geo, target), {**quality, **_morph_quality(arrays, geo, target)}
+            geo = target
         if not half:
             arrays = mirror_arrays(arrays, axis=1, plane_surfaces=("symmetry",), tol=1e-9 * geo.width_m)
 
         meta = {"kind": "actuator", "half": bool(half), "seed": int(seed),
                 "preset": preset if isinstance(preset, str) else "custom",
-                "preset_parameters": {k: v for k, v in vars(sizes).items() if k != "description"},
+                "preset_parameters": sizes.parameters(),
                 "geometry": geo.describe(),
                 "cavity_volume_exact_m3": geo.cavity_volume(half=half),
                 "ecoflex_volume_exact_m3": geo.ecoflex_volume(half=half),
-                "elite_volume_exact_m3": geo.elite_volume(half=half), **_quality(gmsh)}
+                "elite_volume_exact_m3": geo.elite_volume(half=half), **quality}
         tagged = tagged_mesh_from_arrays(arrays, symmetry={"symmetry": 1} if half else {}, meta=meta)
         tagged.meta["cavity_volume_mesh_m3"] = enclosed_volume(tagged, "cavity")
         for name in ("ecoflex", "elite"):
@@ -489,6 +514,35 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
     if path is not None:
         write_msh(path, arrays, tagged)
     return tagged
+
+
+def _signed_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    x = points[tets]  # (n, 4, 3)
+    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    return np.einsum("ni,ni->n", a, np.cross(b, c)) / 6.0
+
+
+def _morphed(arrays: MeshArrays, source, target) -> MeshArrays:
+    """``arrays`` (a half model of ``source``) with its nodes mapped onto ``target``."""
+    from actuator_fe.geometry import morph_points
+
+    points = morph_points(arrays.points, source, target)
+    before = _signed_volumes(arrays.points, arrays.tetrahedra)
+    after = _signed_volumes(points, arrays.tetrahedra)
+    if np.any(np.sign(after) != np.sign(before)) or np.any(after == 0):
+        raise MeshingError(f"mapping the t = {source.thickness_m / _MM:g} mm mesh onto "
+                           f"t = {target.thickness_m / _MM:g} mm inverts elements")
+    return dataclasses.replace(arrays, points=points)
+
+
+def _morph_quality(arrays: MeshArrays, source, target) -> dict[str, float]:
+    """How the mapping distorts the reference mesh: the range of the elements' volume ratios."""
+    from actuator_fe.geometry import morph_points
+
+    ratio = (_signed_volumes(morph_points(arrays.points, source, target), arrays.tetrahedra)
+             / _signed_volumes(arrays.points, arrays.tetrahedra))
+    return {"morphed_from_thickness_m": float(source.thickness_m),
+            "morph_volume_ratio_min": float(ratio.min()), "morph_volume_ratio_max": float(ratio.max())}
 
 
 # ---------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from actuator_fe.geometry import ActuatorGeometry, GeometryError
+from actuator_fe.geometry import ActuatorGeometry, GeometryError, box_breakpoints, morph_points
 
 MM = 1e-3
 
@@ -72,3 +72,33 @@ def test_geometry_is_frozen_and_keyword_only():
         g.thickness_m = 2e-3
     with pytest.raises(TypeError):
         ActuatorGeometry(3e-3)
+
+
+# --- mapping a mesh of one thickness onto another -------------------------------------------
+
+
+def test_box_breakpoints_are_the_faces_of_the_boxes():
+    g = ActuatorGeometry(thickness_m=2.0e-3)
+    x, y, z = box_breakpoints(g)
+    assert len(x) == 2 + 2 * g.n_chambers  # both ends, every chamber's two faces
+    np.testing.assert_allclose(y, [0.0, 1.5e-3, 8.25e-3, g.width_m / 2], rtol=1e-12)
+    np.testing.assert_allclose(z, [0.0, 4e-3, 4e-3 + 1.875e-3, 4e-3 + 7.5e-3, g.height_m], rtol=1e-12)
+
+
+def test_morph_points_maps_faces_onto_faces_and_is_the_identity_on_itself():
+    src, dst = ActuatorGeometry(thickness_m=2.45e-3), ActuatorGeometry(thickness_m=4.0e-3)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 1, (200, 3)) * [src.length_m, src.width_m / 2, src.height_m]
+    np.testing.assert_allclose(morph_points(pts, src, src), pts, rtol=0, atol=1e-17)
+    for axis, (a, b) in enumerate(zip(box_breakpoints(src), box_breakpoints(dst))):
+        on = np.zeros((len(a), 3))
+        on[:, axis] = a
+        np.testing.assert_allclose(morph_points(on, src, dst)[:, axis], b, rtol=0, atol=1e-15)
+    # monotone in each coordinate: the order of the nodes along every axis is kept
+    moved = morph_points(pts, src, dst)
+    for axis in range(3):
+        assert np.all(np.argsort(pts[:, axis]) == np.argsort(moved[:, axis]))
+    # a chamber's inside lands inside the same chamber of the target
+    (a0, a1), (b0, b1) = src.chamber_x_ranges()[3], dst.chamber_x_ranges()[3]
+    mid = morph_points(np.array([[(a0 + a1) / 2, 1e-3, src.chamber_floor_z_m + 1e-3]]), src, dst)
+    assert b0 < mid[0, 0] < b1 and mid[0, 2] == pytest.approx(dst.chamber_floor_z_m + 1e-3, rel=1e-12)

@@ -90,8 +90,7 @@ def test_committed_actuator_meshes(name, t_mm, half):
     tagged = load_committed_mesh(name)
     check_actuator(tagged, t_mm, half)
     # built with today's coarse preset (regenerate with `make meshes` after changing it)
-    sizes = {k: v for k, v in vars(PRESETS["coarse"]).items() if k != "description"}
-    assert tagged.meta["preset_parameters"] == pytest.approx(sizes)
+    assert tagged.meta["preset_parameters"] == pytest.approx(PRESETS["coarse"].parameters())
 
 
 @pytest.mark.parametrize("ratio", [1.5, 2.0])
@@ -278,3 +277,29 @@ def test_committed_tetrahedra_are_positively_oriented(name):
     x = m.p[:, m.t]
     a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
     assert np.all(np.einsum("in,in->n", a, np.cross(b, c, axis=0)) > 0)
+
+
+def test_a_reference_thickness_maps_one_mesh_onto_every_thickness(meshing):
+    """With ``reference_thickness_m`` every thickness gets the reference mesh's topology,
+    mapped exactly onto its own boxes (the builder's volume checks hold)."""
+    preset = dataclasses.replace(PRESETS["coarse"], reference_thickness_m=2.45 * MM)
+    meshes = {t: meshing.build_actuator_mesh(t * MM, preset) for t in (1.5, 2.45, 4.0)}
+    for t, tagged in meshes.items():
+        check_actuator(tagged, t, half=True)
+        assert tagged.meta["preset_parameters"]["reference_thickness_m"] == 2.45 * MM
+        np.testing.assert_array_equal(tagged.mesh.t, meshes[2.45].mesh.t)
+        np.testing.assert_array_equal(tagged.edge("bottom_edge"), meshes[2.45].edge("bottom_edge"))
+    assert meshes[1.5].meta["morph_volume_ratio_max"] < 1 + 1e-12 < meshes[4.0].meta["morph_volume_ratio_max"]
+    assert meshes[2.45].meta["morph_volume_ratio_min"] == pytest.approx(1.0, abs=1e-12)
+    full = meshing.build_actuator_mesh(4.0 * MM, preset, half=False)
+    check_actuator(full, 4.0, half=False)
+    with pytest.raises(meshing.MeshParameterError, match="reference_thickness_m"):
+        dataclasses.replace(PRESETS["coarse"], reference_thickness_m=5 * MM)
+
+
+def test_presets_without_a_reference_keep_their_parameters():
+    """No ``reference_thickness_m`` key when there is none: configuration keys of
+    libraries built before the option existed stay valid."""
+    assert "reference_thickness_m" not in PRESETS["coarse"].parameters()
+    assert set(PRESETS["coarse"].parameters()) == {"size_m", "top_layer_size_m", "top_layer_elements",
+                                                    "chamber_region_size_m", "channel_size_m"}
