@@ -31,14 +31,14 @@ from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 
 HELP = "inflate one actuator (thickness in mm) under volume control and write its p-dv and kappa-dv curves"
 
-PRESET_NAMES = ("coarse", "library", "fine", "finer")
+PRESET_NAMES = ("coarse", "library", "library-mapped", "fine", "finer")
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--thickness", type=float, required=True, metavar="MM",
                         help="top-layer thickness t [mm], in [1.5, 4.0]")
     parser.add_argument("--mesh", default="library",
-                        help="mesh preset (coarse, library, fine, finer) or a .msh file with its .json sidecar "
+                        help="mesh preset (coarse, library, library-mapped, fine, finer) or a .msh file with its .json sidecar "
                              "(default: library)")
     parser.add_argument("--out", type=Path, required=True, help="output folder (created if missing)")
     half = parser.add_mutually_exclusive_group()

@@ -121,6 +121,17 @@ class InflationSettings:
         and its scaled residual is below this factor times the current one (the
         scaled norm mixes units, so strict decrease would stall good steps); steps with
         reused factors must decrease it.
+    line_search : {'residual', 'projected'}
+        'residual': halve the step of a fresh Newton iteration until the scaled
+        residual is below ``residual_growth`` times the current one. 'projected': the
+        step length where the residual projected on the Newton direction,
+        g(a) = dz . R(z + a dz) (the slope of the Lagrangian along dz, in energy units
+        for every unknown), has fallen to ``line_search_ratio`` |g(0)|, by safeguarded
+        regula falsi when g changes sign in (0, 1]; the full step otherwise.
+    line_search_ratio : float
+        Acceptance ratio of the projected search (0.8 is FEAP's and Abaqus' default).
+    line_search_steps : int
+        Most trial states of one projected search.
     gent_stop_fraction : float
         Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
     predictor : {'secant', 'none'}
@@ -150,10 +161,14 @@ class InflationSettings:
     stall_reduction: float = 0.1
     rescue_increments: tuple = (0.1, 0.2, 0.5, 1.0)
     rescue_iterations: int = 30
+    rescue_line_searches: tuple = ("residual",)
     newton: str = "full"
     refresh_ratio: float = 0.1
     max_backtracks: int = 8
     residual_growth: float = 10.0
+    line_search: str = "residual"
+    line_search_ratio: float = 0.8
+    line_search_steps: int = 6
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 2
@@ -178,6 +193,9 @@ class InflationSettings:
                 raise ValueError(f"InflationSettings: `{name}` must be an integer >= 1")
         if not all(isinstance(d, (int, float)) and d > 0 for d in self.rescue_increments):
             raise ValueError("InflationSettings: `rescue_increments` must be positive numbers")
+        if not (self.rescue_line_searches and all(x in ("residual", "projected") for x in self.rescue_line_searches)):
+            raise ValueError("InflationSettings: `rescue_line_searches` must be a non-empty sequence of "
+                             "'residual' and 'projected'")
         if not (isinstance(self.rescue_iterations, int) and self.rescue_iterations >= 1):
             raise ValueError("InflationSettings: `rescue_iterations` must be an integer >= 1")
         if not 0.0 <= self.stall_reduction < 1.0:
@@ -186,6 +204,13 @@ class InflationSettings:
             raise ValueError("InflationSettings: `residual_growth` must be >= 1")
         if not (isinstance(self.max_backtracks, int) and self.max_backtracks >= 0):
             raise ValueError("InflationSettings: `max_backtracks` must be an integer >= 0")
+        if self.line_search not in ("residual", "projected"):
+            raise ValueError(f"InflationSettings: `line_search` must be 'residual' or 'projected', "
+                             f"got {self.line_search!r}")
+        if not 0.0 < self.line_search_ratio < 1.0:
+            raise ValueError("InflationSettings: `line_search_ratio` must lie in (0, 1)")
+        if not (isinstance(self.line_search_steps, int) and self.line_search_steps >= 1):
+            raise ValueError("InflationSettings: `line_search_steps` must be an integer >= 1")
         if not 0.0 < self.gent_stop_fraction <= 1.0:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
@@ -349,7 +374,12 @@ class _Newton:
             dz = self.solver.solve(-ev.residual)
             self.n_iterations += 1
             alpha, accepted, evt, rnt = 1.0, False, None, np.inf
-            if np.all(np.isfinite(dz)):
+            if fresh and s.line_search == "projected" and np.all(np.isfinite(dz)):
+                found = self._projected_search(z, dz, ev, vt, s)
+                if found is not None:
+                    alpha, zt, evt = found
+                    rnt, accepted = self.norm(evt, v0), True
+            elif np.all(np.isfinite(dz)):
                 for _ in range(s.max_backtracks + 1 if fresh else 1):
                     zt = z.copy()
                     zt[pb.free] += alpha * dz
@@ -386,6 +416,61 @@ class _Newton:
         return False, z, ev, max_its, history, "no convergence in max_newton_iterations"
 
 
+    def _projected_search(self, z, dz, ev, vt, s):
+        """Step length along ``dz`` by the projected residual g(a) = dz . R(z + a dz).
+
+        The longest admissible step a_1 <= 1 (halving from 1) is taken unless g changes
+        sign between 0 and a_1 with |g(a_1)| > ``line_search_ratio`` |g(0)|, i.e. unless
+        the step overshoots the stationary point of the Lagrangian along dz; then the
+        sign change is bracketed by regula falsi (Illinois variant, each trial kept
+        inside the middle 80 % of the bracket). Returns (a, z_a, evaluation) or None.
+        """
+        free = self.pb.free
+
+        def trial(a):
+            zt = z.copy()
+            zt[free] += a * dz
+            return zt, self.evaluate(zt, vt, tangent=False)
+
+        a_hi = 1.0
+        for _ in range(s.max_backtracks + 1):
+            zt, evt = trial(a_hi)
+            if evt.admissible:
+                break
+            a_hi *= 0.5
+        else:
+            return None
+        g0 = float(dz @ ev.residual)
+        g_hi = float(dz @ evt.residual)
+        if g0 == 0.0 or g_hi * g0 > 0 or abs(g_hi) <= s.line_search_ratio * abs(g0):
+            return a_hi, zt, evt
+        a_lo, g_lo, side = 0.0, g0, 0
+        best = (a_hi, zt, evt)
+        for _ in range(s.line_search_steps):
+            a = a_hi - g_hi * (a_hi - a_lo) / (g_hi - g_lo)
+            width = a_hi - a_lo
+            a = min(max(a, a_lo + 0.1 * width), a_hi - 0.1 * width)
+            zt, evt = trial(a)
+            if not evt.admissible:
+                a_hi, g_hi = a, g_hi  # shrink from above; keep the sign information
+                continue
+            g = float(dz @ evt.residual)
+            best = (a, zt, evt)
+            if abs(g) <= s.line_search_ratio * abs(g0):
+                break
+            if g * g_hi > 0:  # same side as the upper end: move it
+                a_hi, g_hi = a, g
+                if side == 1:
+                    g_lo *= 0.5
+                side = 1
+            else:
+                a_lo, g_lo = a, g
+                if side == -1:
+                    g_hi *= 0.5
+                side = -1
+        return best
+
+
 def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = None):
     """`_Newton.run`, with any numerical exception turned into a failed attempt."""
     try:
@@ -409,17 +494,18 @@ def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0):
     Returns (z, evaluation, iterations, residual history, dV) or None.
     """
     s = newton.s
-    persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
-                         stall_reduction=0.0)
     its_total = 0
-    for d in s.rescue_increments:
-        dv = min(dv_prev + d, s.max_volume_change)
-        if dv <= dv_prev:
-            break
-        ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0, persistent)
-        its_total += its
-        if ok:
-            return zn, ev, its_total, hist, dv
+    for search in s.rescue_line_searches:  # whether an attempt lands is close to chance: vary the search
+        persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
+                             stall_reduction=0.0, line_search=search)
+        for d in s.rescue_increments:
+            dv = min(dv_prev + d, s.max_volume_change)
+            if dv <= dv_prev:
+                break
+            ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0, persistent)
+            its_total += its
+            if ok:
+                return zn, ev, its_total, hist, dv
     return None
 
 

@@ -2,6 +2,8 @@
 the basic physics of the curves (zero response at zero volume, bending towards the
 bottom layer, pressure rising then flattening)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -63,8 +65,25 @@ def test_stop_reasons_are_results():
     assert len(r.volume_change_m3) == 2
 
 
+def test_projected_line_search_converges_to_the_same_states(half_t4):
+    """The projected line search changes how Newton gets to each state, not the states:
+    the same curve as the default search, to the solver's tolerance."""
+    r = _run("actuator_t4.0_half_coarse", 0.6, line_search="projected")
+    ref = half_t4
+    assert r.success
+    p_ref = np.interp(r.volume_change_m3[1:], ref.volume_change_m3, ref.pressure_Pa)
+    k_ref = np.interp(r.volume_change_m3[1:], ref.volume_change_m3, ref.curvature_per_m)
+    np.testing.assert_allclose(r.volume_change_m3, ref.volume_change_m3, rtol=1e-9)
+    np.testing.assert_allclose(r.pressure_Pa[1:], p_ref, rtol=1e-5)
+    np.testing.assert_allclose(r.curvature_per_m[1:], k_ref, rtol=1e-5)
+    assert r.settings["line_search"] == "projected"
+
+
 @pytest.mark.parametrize("bad", [dict(stall_reduction=1.0), dict(stall_reduction=-0.1),
-                                 dict(rescue_increments=(0.1, -0.2)), dict(rescue_iterations=0)])
+                                 dict(rescue_increments=(0.1, -0.2)), dict(rescue_iterations=0),
+                                 dict(line_search="wolfe"), dict(line_search_ratio=1.0),
+                                 dict(line_search_steps=0), dict(rescue_line_searches=()),
+                                 dict(rescue_line_searches=("residual", "exact"))])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -90,3 +109,11 @@ def test_rescue_attempt_mechanics():
     s1 = InflationSettings(volume_scale_m3=V0_M3, rescue_increments=(0.05,), rescue_iterations=1)
     newton = _Newton(pb, s1, SymmetricSolver())
     assert _rescue(newton, z0, 0.0, target, v0) is None and newton.s is s1
+    # with two line searches, each is tried: twice the iterations of one failing pass
+    s2 = replace(s1, rescue_line_searches=("residual", "projected"))
+    calls = []
+    newton = _Newton(pb, s2, SymmetricSolver())
+    run = newton.run
+    newton.run = lambda *a: calls.append(a[3].line_search) or run(*a)
+    assert _rescue(newton, z0, 0.0, target, v0) is None
+    assert calls == ["residual", "projected"]

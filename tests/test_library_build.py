@@ -269,6 +269,19 @@ def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
     assert capped.config["solver"]["max_volume_change"] == 20.0 and capped.key != full.key
 
 
+def test_settings_added_later_keep_older_keys_until_used(tmp_path):
+    """The line-search settings and the mesh's reference thickness are left out of the
+    configuration while they have the values that reproduce the older solver and
+    meshes, so the keys of parts built before they existed stay valid; used, they count."""
+    plain = B.fe_config("coarse", B.library_settings(line_search="residual", rescue_line_searches=("residual",)))
+    assert not {"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches"} & set(plain["solver"])
+    assert "reference_thickness_m" not in plain["mesh"]
+    projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
+    assert projected["solver"]["line_search"] == "projected"
+    assert fingerprint(projected) != fingerprint(plain)
+    assert B.fe_config("library-mapped")["mesh"]["reference_thickness_m"] == 1.5e-3
+
+
 def test_cli_synthetic_build_with_figures(tmp_path):
     out = tmp_path / "lib" / "actuators.h5"
     r = _cli("--source", "synthetic", "--count", "5", "--out", str(out), "--workers", "2")
