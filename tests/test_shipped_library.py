@@ -66,8 +66,8 @@ def test_leave_one_out_error_within_target_up_to_moderate_volumes(lib):
 @pytest.mark.xfail(strict=True, reason=(
     "measured on the shipped 22-thickness library (built to the Gent limit): over the full "
     "range K errs 4.37 % of its range at t = 2.214 mm (P 1.16 %); not a spacing error "
-    "(8 thicknesses gave 4.51 %) but K(t) that is not smooth beyond dV ~ 8 around "
-    "t = 2.2 mm, see library/README.md (issue 4 stays open)"))
+    "(8 thicknesses gave 4.51 %) but remeshing noise: each t has its own mesh topology, "
+    "and the library on one mapped mesh meets the target (library/mapped/README.md)"))
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
     spacing) within 2 % of its range, over each curve's whole valid range."""
@@ -116,3 +116,24 @@ def test_fig3e_both_reach_the_same_curvature_at_different_times(fig3):
     at 2.50 s and 4.45 s."""
     (k1, k2), (t1, t2) = _kmax(fig3["fig3e"]), _tmax(fig3["fig3e"])
     assert k2 == pytest.approx(k1, rel=0.1) and t2 - t1 > 1.0
+
+
+MAPPED = SHIPPED.parent / "mapped" / "actuators.h5"
+
+
+@pytest.mark.skipif(not MAPPED.is_file(), reason=f"no mapped-mesh library at {MAPPED}")
+def test_mapped_mesh_library_is_smooth_in_thickness():
+    """The library built on one mesh topology (the t = 1.5 mm mesh mapped onto every t)
+    meets the leave-one-out target over each curve's whole valid range (measured:
+    P 0.05 %, K 0.21 %; with only every second thickness, each predicted from its
+    neighbours in that subset: P 0.15 %, K 0.63 %), where the shipped one, meshed per
+    thickness, errs 4.37 % in K. Its shorter valid ranges are the price."""
+    mapped = read_library(MAPPED)
+    assert mapped.attrs["mesh"]["parameters"]["reference_thickness_m"] == pytest.approx(1.5e-3)
+    errs = leave_one_out(mapped.thickness_m, mapped.dV, mapped.P, mapped.K)
+    assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
+    half = np.arange(0, mapped.thickness_m.size, 2)
+    errs = leave_one_out(mapped.thickness_m[half], mapped.dV, mapped.P[half], mapped.K[half])
+    assert max(e.K_rel for e in errs) < 0.02
+    plateau = np.array([curve_plateau(c).pressure_Pa for c in mapped.raw])
+    assert np.all(np.diff(plateau) > 0)
