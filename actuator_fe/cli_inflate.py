@@ -28,17 +28,18 @@ import numpy as np
 
 from actuator_fe.cli_base import UsageError
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
+from actuator_fe.meshing import PRESETS
 
 HELP = "inflate one actuator (thickness in mm) under volume control and write its p-dv and kappa-dv curves"
 
-PRESET_NAMES = ("coarse", "library", "library-mapped", "fine", "finer")
+PRESET_NAMES = tuple(PRESETS)
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--thickness", type=float, required=True, metavar="MM",
                         help="top-layer thickness t [mm], in [1.5, 4.0]")
     parser.add_argument("--mesh", default="library",
-                        help="mesh preset (coarse, library, library-mapped, fine, finer) or a .msh file with its .json sidecar "
+                        help=f"mesh preset ({', '.join(PRESETS)}) or a .msh file with its .json sidecar "
                              "(default: library)")
     parser.add_argument("--out", type=Path, required=True, help="output folder (created if missing)")
     half = parser.add_mutually_exclusive_group()

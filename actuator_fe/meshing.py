@@ -497,7 +497,8 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         arrays = _model_arrays(gmsh)
         quality = _quality(gmsh)
         if target is not geo:
-            arrays, quality = _morphed(arrays, geo, target), {**quality, **_morph_quality(arrays, geo, target)}
+            arrays, distortion = _morphed(arrays, geo, target)
+            quality = {**quality, **distortion}
             geo = target
         if not half:
             arrays = mirror_arrays(arrays, axis=1, plane_surfaces=("symmetry",), tol=1e-9 * geo.width_m)
@@ -529,8 +530,9 @@ def _signed_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.einsum("ni,ni->n", a, np.cross(b, c)) / 6.0
 
 
-def _morphed(arrays: MeshArrays, source, target) -> MeshArrays:
-    """``arrays`` (a half model of ``source``) with its nodes mapped onto ``target``."""
+def _morphed(arrays: MeshArrays, source, target) -> tuple[MeshArrays, dict[str, float]]:
+    """``arrays`` (a half model of ``source``) with its nodes mapped onto ``target``, and
+    how the mapping distorts it (the range of the elements' volume ratios)."""
     from actuator_fe.geometry import morph_points
 
     points = morph_points(arrays.points, source, target)
@@ -539,17 +541,10 @@ def _morphed(arrays: MeshArrays, source, target) -> MeshArrays:
     if np.any(np.sign(after) != np.sign(before)) or np.any(after == 0):
         raise MeshingError(f"mapping the t = {source.thickness_m / _MM:g} mm mesh onto "
                            f"t = {target.thickness_m / _MM:g} mm inverts elements")
-    return dataclasses.replace(arrays, points=points)
-
-
-def _morph_quality(arrays: MeshArrays, source, target) -> dict[str, float]:
-    """How the mapping distorts the reference mesh: the range of the elements' volume ratios."""
-    from actuator_fe.geometry import morph_points
-
-    ratio = (_signed_volumes(morph_points(arrays.points, source, target), arrays.tetrahedra)
-             / _signed_volumes(arrays.points, arrays.tetrahedra))
-    return {"morphed_from_thickness_m": float(source.thickness_m),
-            "morph_volume_ratio_min": float(ratio.min()), "morph_volume_ratio_max": float(ratio.max())}
+    ratio = after / before
+    return dataclasses.replace(arrays, points=points), {
+        "morphed_from_thickness_m": float(source.thickness_m),
+        "morph_volume_ratio_min": float(ratio.min()), "morph_volume_ratio_max": float(ratio.max())}
 
 
 # ---------------------------------------------------------------------------------
