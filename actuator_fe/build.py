@@ -281,16 +281,8 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
     settings = library_settings() if settings is None else settings
     mesh = _jsonable(presets[preset].parameters())
-    solver = _jsonable(settings)
-    # settings added after libraries were built are left out while they have the values
-    # of the older solver, so that those libraries' keys stay valid
-    if solver.get("line_search") == "residual":
-        for name in ("line_search", "line_search_ratio", "line_search_steps"):
-            solver.pop(name, None)
-    if solver.get("rescue_line_searches") == ["residual"]:
-        solver.pop("rescue_line_searches")
     return {"kind": "fe", "preset": preset, "mesh": mesh,
-            "solver": solver,
+            "solver": _jsonable(settings.parameters()),
             "materials": {"ecoflex": _material_config(materials.ecoflex()),
                           "elite": _material_config(materials.elite_double())},
             "geometry": _jsonable(geometry_config())}

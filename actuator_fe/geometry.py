@@ -263,7 +263,7 @@ def morph_points(points: np.ndarray, source: ActuatorGeometry, target: ActuatorG
     points = np.asarray(points, dtype=float)
     out = np.empty_like(points)
     for axis, (src, dst) in enumerate(zip(box_breakpoints(source), box_breakpoints(target))):
-        if src.shape != dst.shape or np.any(np.diff(dst) <= 0):
+        if src.shape != dst.shape:  # both strictly increasing (np.unique)
             raise GeometryError(f"morph_points: the box faces along axis {axis} of the two geometries "
                                 f"do not correspond ({len(src)} against {len(dst)})")
         out[:, axis] = np.interp(points[:, axis], src, dst)

@@ -147,11 +147,19 @@ def _add_group(gmsh, dim: int, entities, name: str) -> None:
 # Mesh measures (pure; used by the builders' self-checks and by tests)
 # ---------------------------------------------------------------------------------
 
+def signed_tet_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Signed volume of every tetrahedron [m^3] (positive for right-handed node order).
+
+    ``points`` has shape (n_points, 3), ``tets`` (n_tets, 4) node indices.
+    """
+    x = points[tets]  # (n, 4, 3)
+    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    return np.einsum("ni,ni->n", a, np.cross(b, c)) / 6.0
+
+
 def element_volumes(mesh) -> np.ndarray:
     """Volume of every tetrahedron of a scikit-fem ``MeshTet`` [m^3], shape (n_elements,)."""
-    x = mesh.p[:, mesh.t]  # (3, 4, n)
-    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
-    return np.abs(np.einsum("in,in->n", a, np.cross(b, c, axis=0))) / 6.0
+    return np.abs(signed_tet_volumes(mesh.p.T, mesh.t.T))
 
 
 def outward_facet_normals(mesh, facets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -316,9 +324,12 @@ class MeshPreset:
         for name in ("size_m", "top_layer_size_m", "top_layer_elements", "chamber_region_size_m", "channel_size_m"):
             if not getattr(self, name) > 0:
                 raise MeshParameterError(f"{name} must be positive (got {getattr(self, name)!r})")
-        ref = self.reference_thickness_m
-        if ref is not None and not (isinstance(ref, (int, float)) and 1.5e-3 - 1e-12 <= ref <= 4.0e-3 + 1e-12):
-            raise MeshParameterError(f"reference_thickness_m must be None or in [1.5, 4.0] mm (got {ref!r})")
+        from actuator_fe.geometry import THICKNESS_RANGE_M
+
+        ref, (lo, hi) = self.reference_thickness_m, THICKNESS_RANGE_M
+        if ref is not None and not (isinstance(ref, (int, float)) and lo - 1e-12 <= ref <= hi + 1e-12):
+            raise MeshParameterError(f"reference_thickness_m must be None or in [{lo / _MM:g}, {hi / _MM:g}] mm "
+                                     f"(got {ref!r})")
 
     def parameters(self) -> dict:
         """The sizes as a plain dict (for metadata and fingerprints): no description,
@@ -524,20 +535,14 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
     return tagged
 
 
-def _signed_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    x = points[tets]  # (n, 4, 3)
-    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
-    return np.einsum("ni,ni->n", a, np.cross(b, c)) / 6.0
-
-
 def _morphed(arrays: MeshArrays, source, target) -> tuple[MeshArrays, dict[str, float]]:
     """``arrays`` (a half model of ``source``) with its nodes mapped onto ``target``, and
     how the mapping distorts it (the range of the elements' volume ratios)."""
     from actuator_fe.geometry import morph_points
 
     points = morph_points(arrays.points, source, target)
-    before = _signed_volumes(arrays.points, arrays.tetrahedra)
-    after = _signed_volumes(points, arrays.tetrahedra)
+    before = signed_tet_volumes(arrays.points, arrays.tetrahedra)
+    after = signed_tet_volumes(points, arrays.tetrahedra)
     if np.any(np.sign(after) != np.sign(before)) or np.any(after == 0):
         raise MeshingError(f"mapping the t = {source.thickness_m / _MM:g} mm mesh onto "
                            f"t = {target.thickness_m / _MM:g} mm inverts elements")

@@ -175,6 +175,19 @@ class InflationSettings:
     linear_solver: str = "auto"
     volume_scale_m3: float | None = None
 
+    def parameters(self) -> dict:
+        """The settings as a plain dict for configuration fingerprints. Settings added
+        after libraries had been built are left out while they have the values that
+        reproduce the older solver (the residual line search, no second rescue pass),
+        so that those libraries' keys stay valid."""
+        out = asdict(self)
+        if out["line_search"] == "residual":  # then the projected search's knobs are inert
+            for name in ("line_search", "line_search_ratio", "line_search_steps"):
+                del out[name]
+        if tuple(out["rescue_line_searches"]) == ("residual",):
+            del out["rescue_line_searches"]
+        return out
+
     def __post_init__(self):
         positive = ("max_volume_change", "initial_increment", "min_increment", "max_increment",
                     "residual_tol", "reference_curvature_per_m", "curvature_stop")
