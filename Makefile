@@ -22,7 +22,7 @@ LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--librar
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-slow meshes library library-report design simulate sensitivity \
-        bench-fe bench-library bench-network bench-design clean
+        bench-fe bench-assembly bench-library bench-network bench-design clean
 
 help:  ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | \
@@ -65,6 +65,9 @@ library-report: $(STAMP)  ## Print the library's tables (ranges, plateaus, leave
 
 bench-fe: $(STAMP)  ## Benchmark the FE solver per mesh preset
 	$(PY) bench/bench_fe.py
+
+bench-assembly: $(STAMP)  ## One residual and one tangent evaluation against in-process references
+	$(PY) bench/bench_assembly.py
 
 bench-library: $(STAMP)  ## Benchmark a library build
 	$(PY) bench/bench_library.py

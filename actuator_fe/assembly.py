@@ -27,8 +27,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from actuator_fe.cavity import cavity_volume_terms
-from actuator_fe.kernels import HAVE_NUMBA, cavity_terms, mixed_tangent, scatter_add, stiffness_uu
-from actuator_fe.materials import Gent, point_response
+from actuator_fe.kernels import (HAVE_NUMBA, cavity_terms, kinematics, mixed_residual, mixed_tangent, scatter_add,
+                                 scatter_bounds, stiffness_uu)
+from actuator_fe.materials import Gent, determinant, point_response
 
 __all__ = ["SparsityPattern", "MixedProblem", "Evaluation"]
 
@@ -63,19 +64,31 @@ class SparsityPattern:
         rows = (uniq // n).astype(np.int32)
         self.indices = (uniq % n).astype(np.int32)
         self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.int32)
-        self._pos, start = [], 0
-        for k in keys:
-            self._pos.append(inverse[start:start + k.size])
+        # each block's entries sorted by target (stable: a target sums its contributions
+        # in source order, the rounding of a sequential scatter), in chunks of disjoint
+        # target ranges that are scattered in parallel
+        self._pos, self._bounds, start = [], [], 0
+        for b, k in enumerate(keys):
+            pos = inverse[start:start + k.size]
+            order = np.argsort(pos, kind="stable")
+            self._keep[b] = self._keep[b][order]
+            self._pos.append(pos[order])
+            self._bounds.append(scatter_bounds(self._pos[-1]))
             start += k.size
 
     def assemble(self, values) -> sp.csr_matrix:
-        """Sum the blocks' values (same shapes as their index arrays) into the pattern."""
+        """Sum the blocks' values (same shapes as their index arrays) into the pattern.
+
+        The matrix shares the pattern's (sorted, duplicate-free) index arrays, so a
+        solver can recognise the pattern by identity; do not modify them."""
         data = np.zeros(self.nnz)
-        for vals, keep, pos in zip(values, self._keep, self._pos):
+        for vals, keep, pos, bounds in zip(values, self._keep, self._pos, self._bounds):
             if vals is None:
                 continue
-            scatter_add(data, np.asarray(vals, dtype=float), keep, pos)
-        return sp.csr_matrix((data, self.indices.copy(), self.indptr.copy()), shape=(self.n, self.n))
+            scatter_add(data, np.asarray(vals, dtype=float), keep, pos, bounds)
+        A = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n), copy=False)
+        A.has_canonical_format = True  # sorted and duplicate-free by construction (np.unique)
+        return A
 
 
 @dataclass
@@ -92,6 +105,16 @@ class _Part:
     udofs: np.ndarray  # (E, 30) full-vector indices of the local displacement dofs
     pdofs: np.ndarray  # (E, 4) full-vector indices of the local pressure dofs
     kpp: np.ndarray  # (E, 4, 4) pressure-pressure block (constant)
+
+    @property
+    def kpp_upper(self) -> np.ndarray:
+        """The upper-triangle entries of ``kpp``, shape (E, 10), computed once."""
+        if self._kpp_upper is None:
+            iu, ju = np.triu_indices(4)
+            self._kpp_upper = np.ascontiguousarray(self.kpp[:, iu, ju])
+        return self._kpp_upper
+
+    _kpp_upper: np.ndarray | None = None
 
 
 @dataclass
@@ -183,7 +206,9 @@ class MixedProblem:
             pdofs = offset + local[mesh.t[:, elems]].T
             inv_k = materials[name].inverse_bulk_modulus
             kpp = -inv_k * np.einsum("eq,aeq,beq->eab", bu.dx, pvalues, pvalues)
-            self.parts.append(_Part(name, materials[name], elems, grads, pvalues, bu.dx, nodes, udofs, pdofs, kpp))
+            c = np.ascontiguousarray  # the compiled kernels want C order: copy once, not per call
+            self.parts.append(_Part(name, materials[name], elems, c(grads), c(pvalues), c(bu.dx), c(nodes),
+                                    udofs, pdofs, kpp))
             offset += verts.size
         self.n_p = offset - self.n_u
         self.n_total = offset + 1
@@ -192,13 +217,14 @@ class MixedProblem:
         # cavity wall
         cav = np.asarray(tagged.boundary("cavity"), dtype=np.int64)
         fb = fem.FacetBasis(mesh, fem.ElementTetP2(), facets=cav, intorder=4)
-        self.cav_values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
-        self.cav_grads = np.stack([fb.basis[i][0].grad for i in range(10)])
-        self.cav_nodes = fb.element_dofs  # (10, nf)
+        c = np.ascontiguousarray
+        self.cav_values = c(np.stack([np.asarray(fb.basis[i][0]) for i in range(10)]))
+        self.cav_grads = c(np.stack([fb.basis[i][0].grad for i in range(10)]))
+        self.cav_nodes = c(fb.element_dofs)  # (10, nf)
         self.cav_udofs = (3 * self.cav_nodes.T[:, :, None] + np.arange(3)).reshape(cav.size, 30)
-        self.cav_X = np.asarray(fb.global_coordinates())
-        self.cav_normals = fb.normals
-        self.cav_dA = fb.dx
+        self.cav_X = c(np.asarray(fb.global_coordinates()))
+        self.cav_normals = c(fb.normals)
+        self.cav_dA = c(fb.dx)
 
         # constraints: clamp (all components) and symmetry rollers
         fixed = np.zeros(self.n_total, dtype=bool)
@@ -284,42 +310,46 @@ class MixedProblem:
         R = np.zeros(self.n_total)
         mats = []
         min_J, gent_frac, admissible = np.inf, 0.0, True
+        fused = HAVE_NUMBA and self.fused_kernels
         for part in self.parts:
-            F = self.deformation_gradients(part, U)
-            J = (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
-                 - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
-                 + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
+            is_gent = isinstance(part.material, Gent)
+            if fused:
+                F, J, i1bar, p = kinematics(U, part.nodes, part.grads, z[part.pdofs], part.pvalues)
+            else:
+                F = self.deformation_gradients(part, U)
+                J = determinant(F)
+                i1bar = None  # computed once when the Gent check or the fused tangent needs it
             min_J = min(min_J, float(J.min()))
             if not np.all(J > 0):
                 admissible = False
                 break
-            i1bar = None  # I1bar, computed once when the Gent check or the fused tangent needs it
-            if isinstance(part.material, Gent):
-                i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
+            if is_gent:
+                if i1bar is None:
+                    i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
                 frac = float(np.max(i1bar - 3.0)) / part.material.locking_parameter
                 gent_frac = max(gent_frac, frac)
                 if not frac < 1.0:
                     admissible = False
                     break
-            p = np.einsum("ea,aeq->eq", z[part.pdofs], part.pvalues)
-            fused = tangent and HAVE_NUMBA and self.fused_kernels
-            resp = point_response(part.material, F, p, tangent=tangent and not fused)
-            Pw = resp.stress * part.dx
-            ru = np.einsum("cJeq,nJeq->enc", Pw, part.grads).reshape(-1, 30)
-            rp = np.einsum("eq,aeq->ea", resp.constraint * part.dx, part.pvalues)
+            if fused:
+                _, d1, d2 = part.material.energy_derivatives(i1bar)
+                ru, rp = mixed_residual(F, J, p, d1, part.dx, part.grads, part.pvalues,
+                                        part.material.inverse_bulk_modulus)
+            else:
+                p = np.einsum("ea,aeq->eq", z[part.pdofs], part.pvalues)
+                resp = point_response(part.material, F, p, tangent=tangent)
+                ru = np.einsum("cJeq,nJeq->enc", resp.stress * part.dx, part.grads).reshape(-1, 30)
+                rp = np.einsum("eq,aeq->ea", resp.constraint * part.dx, part.pvalues)
             R += np.bincount(part.udofs.ravel(), weights=ru.ravel(), minlength=self.n_total)
             R += np.bincount(part.pdofs.ravel(), weights=rp.ravel(), minlength=self.n_total)
-            if fused:
-                if i1bar is None:
-                    i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(J) ** 2
-                _, d1, d2 = part.material.energy_derivatives(i1bar)
+            if fused and tangent:
                 kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
-                mats += [kuu, kup.reshape(-1, 30 * 4), part.kpp[:, self._iu4, self._ju4]]
+                mats += [kuu, kup.reshape(-1, 30 * 4), part.kpp_upper]
             elif tangent:
                 kuu = stiffness_uu(resp.tangent * part.dx, part.grads)
                 kup = np.einsum("cJeq,nJeq,aeq->enca", resp.cof * part.dx, part.grads, part.pvalues,
                                 optimize=True).reshape(-1, 30 * 4)
-                mats += [kuu[:, self._iu30, self._ju30], kup, part.kpp[:, self._iu4, self._ju4]]
+                mats += [kuu[:, self._iu30, self._ju30], kup, part.kpp_upper]
         if not admissible:
             return Evaluation(None, None, np.nan, False, min_J, gent_frac)
         Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["stiffness_uu", "mixed_tangent", "cavity_terms", "scatter_add", "HAVE_NUMBA"]
+__all__ = ["stiffness_uu", "mixed_tangent", "cavity_terms", "scatter_add", "scatter_bounds", "kinematics",
+           "mixed_residual", "HAVE_NUMBA"]
 
 try:
     import numba
@@ -197,19 +198,152 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
 
 
 if numba is not None:
-    @numba.njit(cache=True)
-    def _scatter_add_numba(data, values, keep, pos):  # pragma: no cover - compiled
-        for k in range(keep.shape[0]):
-            data[pos[k]] += values[keep[k]]
+    @numba.njit(cache=True, parallel=True)
+    def _kinematics_numba(U, nodes, grads, pnodal, pvalues):  # pragma: no cover - compiled
+        E = grads.shape[2]
+        Q = grads.shape[3]
+        F = np.empty((3, 3, E, Q))
+        J = np.empty((E, Q))
+        i1bar = np.empty((E, Q))
+        p = np.empty((E, Q))
+        for e in numba.prange(E):
+            for q in range(Q):
+                for i in range(3):
+                    for k in range(3):
+                        s = 1.0 if i == k else 0.0
+                        for n in range(10):
+                            s += U[nodes[n, e], i] * grads[n, k, e, q]
+                        F[i, k, e, q] = s
+                det = (F[0, 0, e, q] * (F[1, 1, e, q] * F[2, 2, e, q] - F[1, 2, e, q] * F[2, 1, e, q])
+                       - F[0, 1, e, q] * (F[1, 0, e, q] * F[2, 2, e, q] - F[1, 2, e, q] * F[2, 0, e, q])
+                       + F[0, 2, e, q] * (F[1, 0, e, q] * F[2, 1, e, q] - F[1, 1, e, q] * F[2, 0, e, q]))
+                J[e, q] = det
+                I1 = 0.0
+                for i in range(3):
+                    for k in range(3):
+                        I1 += F[i, k, e, q] * F[i, k, e, q]
+                i1bar[e, q] = I1 / np.cbrt(det) ** 2 if det > 0 else np.nan
+                s = 0.0
+                for a in range(pvalues.shape[0]):
+                    s += pnodal[e, a] * pvalues[a, e, q]
+                p[e, q] = s
+        return F, J, i1bar, p
+
+    @numba.njit(cache=True, parallel=True)
+    def _mixed_residual_numba(F, J, p, d1, w, grads, pvalues, inv_k):  # pragma: no cover - compiled
+        E = grads.shape[2]
+        Q = grads.shape[3]
+        ru = np.zeros((E, 30))
+        rp = np.zeros((E, pvalues.shape[0]))
+        for e in numba.prange(E):
+            f = np.empty((3, 3))
+            cof = np.empty((3, 3))
+            P = np.empty((3, 3))
+            for q in range(Q):
+                for i in range(3):
+                    for k in range(3):
+                        f[i, k] = F[i, k, e, q]
+                _cofactor_into(f, cof)
+                det = J[e, q]
+                I1 = 0.0
+                for i in range(3):
+                    for k in range(3):
+                        I1 += f[i, k] * f[i, k]
+                a = 1.0 / np.cbrt(det) ** 2
+                wq = w[e, q]
+                c1 = d1[e, q] * a * wq
+                cp = p[e, q] * wq
+                for i in range(3):
+                    for k in range(3):
+                        # d1 dI1bar/dF + p cof, times the weight
+                        P[i, k] = c1 * (2.0 * f[i, k] - (2.0 / 3.0) * I1 * cof[i, k] / det) + cp * cof[i, k]
+                for n in range(10):
+                    for i in range(3):
+                        ru[e, 3 * n + i] += (P[i, 0] * grads[n, 0, e, q] + P[i, 1] * grads[n, 1, e, q]
+                                             + P[i, 2] * grads[n, 2, e, q])
+                g = (det - 1.0 - p[e, q] * inv_k) * wq
+                for b in range(pvalues.shape[0]):
+                    rp[e, b] += g * pvalues[b, e, q]
+        return ru, rp
 
 
-def scatter_add(data: np.ndarray, values: np.ndarray, keep: np.ndarray, pos: np.ndarray) -> None:
-    """``data[pos] += values.ravel()[keep]`` with repeated ``pos`` summed, in place."""
+def kinematics(U, nodes, grads, pnodal, pvalues):
+    """F, J, I1bar and the pressure field at the quadrature points (compiled).
+
+    Parameters
+    ----------
+    U : ndarray, shape (n_nodes, 3)
+        Nodal displacements [m].
+    nodes : ndarray of int, shape (10, E)
+        P2 node of each local function.
+    grads : ndarray, shape (10, 3, E, Q)
+    pnodal : ndarray, shape (E, 4)
+        Element pressure dofs [Pa].
+    pvalues : ndarray, shape (4, E, Q)
+
+    Returns
+    -------
+    F : ndarray, shape (3, 3, E, Q); J, i1bar, p : ndarray, shape (E, Q)
+        ``i1bar`` is NaN where ``J <= 0``.
+    """
+    c = np.ascontiguousarray
+    return _kinematics_numba(c(U), c(nodes), c(grads), c(pnodal), c(pvalues))
+
+
+def mixed_residual(F, J, p, d1, w, grads, pvalues, inverse_bulk_modulus):
+    """Element residuals of the mixed formulation (compiled), for energies
+    ``psi(I1bar) + p (J - 1) - p^2 / (2 K)``.
+
+    Returns
+    -------
+    ru : ndarray, shape (E, 30)
+        ``int P : grad N`` with ``P = psi' dI1bar/dF + p cof F`` [N].
+    rp : ndarray, shape (E, 4)
+        ``int (J - 1 - p/K) N_a`` [m^3].
+    """
+    c = np.ascontiguousarray
+    return _mixed_residual_numba(c(F), c(J), c(p), c(d1), c(w), c(grads), c(pvalues), float(inverse_bulk_modulus))
+
+
+if numba is not None:
+    @numba.njit(cache=True, parallel=True)
+    def _scatter_add_numba(data, values, keep, pos, bounds):  # pragma: no cover - compiled
+        # chunks of disjoint target ranges (`scatter_bounds`): no two threads write
+        # the same entry
+        for c in numba.prange(bounds.shape[0] - 1):
+            for k in range(bounds[c], bounds[c + 1]):
+                data[pos[k]] += values[keep[k]]
+
+
+def scatter_bounds(pos: np.ndarray, n_chunks: int = 64) -> np.ndarray:
+    """Chunk bounds of target-sorted ``pos`` for `scatter_add`: about ``n_chunks``
+    equal pieces, each bound moved forward to where the target changes, so that no
+    target is split between chunks."""
+    pos = np.asarray(pos)
+    if pos.size == 0:
+        return np.zeros(1, dtype=np.int64)
+    if np.any(pos[1:] < pos[:-1]):
+        raise ValueError("scatter_bounds: `pos` must be sorted")
+    guess = np.linspace(0, pos.size, n_chunks + 1).astype(np.int64)[1:-1]
+    # first index whose target differs from the one before the guess
+    moved = np.searchsorted(pos, pos[np.maximum(guess - 1, 0)], side="right")
+    return np.unique(np.concatenate([[0], moved, [pos.size]])).astype(np.int64)
+
+
+def scatter_add(data: np.ndarray, values: np.ndarray, keep: np.ndarray, pos: np.ndarray,
+                bounds: np.ndarray | None = None) -> None:
+    """``data[pos] += values.ravel()[keep]`` with repeated ``pos`` summed, in place.
+
+    With ``bounds`` (chunk k is ``bounds[k]:bounds[k+1]``, the chunks' target ranges
+    disjoint, as `scatter_bounds` makes them) the compiled loop runs in parallel over
+    the chunks; without, in one chunk."""
     flat = np.ascontiguousarray(values).reshape(-1)
     if numba is None:
         data += np.bincount(pos, weights=flat[keep], minlength=data.size)
     else:
-        _scatter_add_numba(data, flat, keep, pos)
+        if bounds is None:
+            bounds = np.array([0, keep.shape[0]], dtype=np.int64)
+        _scatter_add_numba(data, flat, keep, pos, bounds)
 
 
 if numba is not None:

@@ -77,6 +77,7 @@ class SymmetricSolver:
         self._analysed_pattern = None
         self._matrix = None
         self._lu = None
+        self._index_cache = None
 
     # ---------------------------------------------------------------- PARDISO
     def _new_pardiso(self):
@@ -92,9 +93,38 @@ class SymmetricSolver:
         ps.set_iparm(13, 1)  # weighted matching
         return ps
 
+    def _one_based(self, A):
+        """PARDISO's one-based row pointers and column indices of ``A``, kept while
+        successive matrices share their index arrays (`SparsityPattern.assemble`)."""
+        cached = self._index_cache
+        if cached is None or cached[0] is not A.indptr or cached[1] is not A.indices:
+            cached = (A.indptr, A.indices, A.indptr.astype(np.int32) + 1, A.indices.astype(np.int32) + 1)
+            self._index_cache = cached
+        return cached[2], cached[3]
+
     def _pardiso_call(self, phase: int, A, b):
-        self._pardiso.set_phase(phase)
-        return self._pardiso._call_pardiso(A, b)
+        """One PARDISO phase (pypardiso's argument list, with cached one-based indices)."""
+        import ctypes
+
+        ps = self._pardiso
+        ps.set_phase(phase)
+        ia, ja = self._one_based(A)
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
+        ps._mkl_pardiso(ps.pt.ctypes.data_as(ctypes.POINTER(ps._pt_type[0])),
+                        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),
+                        ctypes.byref(ctypes.c_int32(ps.mtype)), ctypes.byref(ctypes.c_int32(phase)),
+                        ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(f64),
+                        ia.ctypes.data_as(i32), ja.ctypes.data_as(i32), ps.perm.ctypes.data_as(i32),
+                        ctypes.byref(ctypes.c_int32(1 if b.ndim == 1 else b.shape[1])),
+                        ps.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(ps.msglvl)),
+                        b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(error))
+        if error.value != 0:
+            from pypardiso.pardiso_wrapper import PyPardisoError
+
+            raise PyPardisoError(error.value)
+        return np.ascontiguousarray(x)
 
     def factor(self, upper: sp.csr_matrix) -> None:
         """Factor the symmetric matrix whose upper triangle (with full diagonal) is ``upper``."""
@@ -155,6 +185,7 @@ class SymmetricSolver:
                 pass
             self._pardiso = None
             self._analysed_pattern = None
+            self._index_cache = None
 
     def __del__(self):
         self.release()

@@ -77,3 +77,39 @@ def test_fused_kernel_equals_numpy_path():
     assert np.abs((a - b).toarray()).max() < 1e-12 * np.abs(b.toarray()).max()
     assert np.abs(ea.residual - eb.residual).max() < 1e-12 * np.abs(eb.residual).max()
     assert abs(ea.volume - eb.volume) < 1e-13 * abs(eb.volume)
+
+
+def test_fused_residual_equals_numpy_path_at_a_large_deformation():
+    pb = _problem()
+    z = _random_state(pb, seed=5)
+    z[pb.free] *= 2.0  # 6 % strains
+    ea = pb.evaluate(z, 0.5, tangent=False)
+    pb.fused_kernels = False
+    eb = pb.evaluate(z, 0.5, tangent=False)
+    assert ea.admissible and eb.admissible
+    assert np.abs(ea.residual - eb.residual).max() < 1e-12 * np.abs(eb.residual).max()
+    assert abs(ea.gent_fraction - eb.gent_fraction) < 1e-13 and eb.gent_fraction > 0.1
+    assert abs(ea.min_J - eb.min_J) < 1e-14
+
+
+def test_chunked_scatter_sums_like_bincount_and_never_splits_a_target():
+    from actuator_fe.kernels import scatter_add, scatter_bounds
+
+    rng = np.random.default_rng(7)
+    pos = np.sort(rng.integers(0, 50, size=2000))
+    keep = rng.permutation(3000)[:2000]
+    values = rng.standard_normal(3000)
+    bounds = scatter_bounds(pos, n_chunks=16)
+    assert bounds[0] == 0 and bounds[-1] == pos.size and np.all(np.diff(bounds) > 0)
+    inner = bounds[1:-1]
+    assert np.all(pos[inner] != pos[inner - 1])  # a target lies in one chunk only
+    data = np.zeros(50)
+    scatter_add(data, values, keep, pos, bounds)
+    expected = np.bincount(pos, weights=values[keep], minlength=50)
+    assert np.allclose(data, expected, rtol=1e-13, atol=1e-13)
+    try:
+        scatter_bounds(pos[::-1])
+    except ValueError as exc:
+        assert "sorted" in str(exc)
+    else:
+        raise AssertionError("unsorted pos accepted")
