@@ -15,9 +15,10 @@ HELP = ("Build the actuator response library (FE inflation per top-layer thickne
 def add_arguments(parser) -> None:
     from .build import DEFAULT_COUNT, DEFAULT_PRESET
     from .library import DEFAULT_GRID_POINTS
+    from .meshing import PRESETS
 
     parser.add_argument("--mesh", default=DEFAULT_PRESET, metavar="PRESET",
-                        help=f"mesh preset: coarse, library, fine (default {DEFAULT_PRESET})")
+                        help=f"mesh preset: {', '.join(PRESETS)} (default {DEFAULT_PRESET})")
     parser.add_argument("--out", default="library/actuators.h5", metavar="PATH",
                         help="library file to write (default library/actuators.h5)")
     which = parser.add_mutually_exclusive_group()

@@ -132,6 +132,13 @@ class InflationSettings:
         Acceptance ratio of the projected search (0.8 is FEAP's and Abaqus' default).
     line_search_steps : int
         Most trial states of one projected search.
+    stall_accept_tol : float or None
+        None (default): a step converges only below ``residual_tol``. A number: an
+        attempt that stalls or runs out of iterations after reaching a scaled residual
+        below this is accepted at its best state (counted in
+        ``InflationResult.timings['n_relaxed_steps']``; its residual is kept in
+        ``residual_norms``). Meant for the spots where Newton cycles at 1e-5 around a
+        smooth, stable path (a soft local mode at a chamber corner).
     gent_stop_fraction : float
         Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
     predictor : {'secant', 'none'}
@@ -169,6 +176,7 @@ class InflationSettings:
     line_search: str = "residual"
     line_search_ratio: float = 0.8
     line_search_steps: int = 6
+    stall_accept_tol: float | None = None
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 2
@@ -186,6 +194,8 @@ class InflationSettings:
                 del out[name]
         if tuple(out["rescue_line_searches"]) == ("residual",):
             del out["rescue_line_searches"]
+        if out["stall_accept_tol"] is None:
+            del out["stall_accept_tol"]
         return out
 
     def __post_init__(self):
@@ -224,6 +234,9 @@ class InflationSettings:
             raise ValueError("InflationSettings: `line_search_ratio` must lie in (0, 1)")
         if not (isinstance(self.line_search_steps, int) and self.line_search_steps >= 1):
             raise ValueError("InflationSettings: `line_search_steps` must be an integer >= 1")
+        if self.stall_accept_tol is not None and not (
+                isinstance(self.stall_accept_tol, (int, float)) and self.residual_tol <= self.stall_accept_tol < 1.0):
+            raise ValueError("InflationSettings: `stall_accept_tol` must be None or in [residual_tol, 1)")
         if not 0.0 < self.gent_stop_fraction <= 1.0:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
@@ -328,6 +341,7 @@ class _Newton:
         self.n_tangent = 0
         self.have_factors = False
         self.n_iterations = 0
+        self.n_relaxed = 0
         pb = problem
         self.is_u = pb.free < pb.n_u
         self.is_p = (pb.free >= pb.n_u) & (pb.free < pb.pc_index)
@@ -374,6 +388,14 @@ class _Newton:
             return True, z, ev, 0, history, ""
         refresh = not (modified and self.have_factors)
         max_its = s.max_newton_iterations * (3 if modified else 1)  # modified iterations are cheap
+        best = (rn, z, ev)
+
+        def relaxed(it, msg):
+            # a stalled attempt that came close enough is accepted at its best state
+            if s.stall_accept_tol is not None and best[0] < s.stall_accept_tol:
+                self.n_relaxed += 1
+                return True, best[1], best[2], it, history + [best[0]], ""
+            return False, z, ev, it, history, msg
         for it in range(1, max_its + 1):
             fresh = False
             if refresh:
@@ -412,21 +434,23 @@ class _Newton:
                     continue
                 detail = ("non-finite correction" if evt is None else
                           "inadmissible states" if not evt.admissible else "no decrease of the residual")
-                return False, z, ev, it, history, f"line search failed ({detail})"
+                return relaxed(it, f"line search failed ({detail})")
             contraction = rnt / rn
             z, ev, rn = zt, evt, rnt
             history.append(rn)
             if rn < s.residual_tol:
                 return True, z, ev, it, history, ""
+            if rn < best[0]:
+                best = (rn, z, ev)
             wandering = rn > s.divergence_factor * history[0] or (it >= s.stall_iterations and rn > history[0])
             stalled = it >= s.stall_iterations and len(history) >= 4 and rn > s.stall_reduction * history[-4]
             if wandering or stalled:
                 # give up early: the caller retries without the predictor (after a
                 # wandering attempt) or with a smaller increment
                 word = "diverging" if wandering else "stalled"
-                return False, z, ev, it, history, f"{word} (scaled residual {history[0]:.2e} -> {rn:.2e})"
+                return relaxed(it, f"{word} (scaled residual {history[0]:.2e} -> {rn:.2e})")
             refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
-        return False, z, ev, max_its, history, "no convergence in max_newton_iterations"
+        return relaxed(max_its, "no convergence in max_newton_iterations")
 
 
     def _projected_search(self, z, dz, ev, vt, s):
@@ -659,6 +683,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
+                   n_relaxed_steps=newton.n_relaxed,
                    linear_solver=solver.backend)
     return InflationResult(
         volume_change_m3=np.asarray(rec["dv"]) * scale,

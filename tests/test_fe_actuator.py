@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
-from actuator_fe.materials import ecoflex, elite_double
+from actuator_fe.materials import NeoHookean, ecoflex, elite_double
 from actuator_fe.mesh_io import load_committed_mesh
 from actuator_fe.solver import InflationSettings, inflate
 
@@ -83,7 +83,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(rescue_increments=(0.1, -0.2)), dict(rescue_iterations=0),
                                  dict(line_search="wolfe"), dict(line_search_ratio=1.0),
                                  dict(line_search_steps=0), dict(rescue_line_searches=()),
-                                 dict(rescue_line_searches=("residual", "exact"))])
+                                 dict(rescue_line_searches=("residual", "exact")),
+                                 dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -117,3 +118,21 @@ def test_rescue_attempt_mechanics():
     newton.run = lambda *a: calls.append(a[3].line_search) or run(*a)
     assert _rescue(newton, z0, 0.0, target, v0) is None
     assert calls == ["residual", "projected"]
+
+
+def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
+    """With an unreachable tolerance (below the residual's rounding floor) Newton
+    stalls at every step: without `stall_accept_tol` the run stops at once; with it,
+    each step is accepted at its best state, counted, and its residual recorded."""
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
+    base = dict(max_volume_change=0.3, residual_tol=1e-17, max_newton_iterations=6)
+    stuck = inflate(tm, mats, InflationSettings(**base, rescue_increments=()))
+    assert stuck.stop_reason == "increment_below_minimum" and stuck.volume_change_m3.size == 1
+    r = inflate(tm, mats, InflationSettings(**base, stall_accept_tol=1e-8))
+    assert r.stop_reason == "max_volume_reached"
+    assert r.timings["n_relaxed_steps"] == r.volume_change_m3.size - 1 > 0
+    assert np.all(r.residual_norms[1:] < 1e-8)
+    tight = inflate(tm, mats, InflationSettings(max_volume_change=0.3))
+    p_tight = np.interp(r.volume_change_m3, tight.volume_change_m3, tight.pressure_Pa)
+    np.testing.assert_allclose(r.pressure_Pa[1:], p_tight[1:], rtol=1e-4)

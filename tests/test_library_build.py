@@ -274,12 +274,15 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     configuration while they have the values that reproduce the older solver and
     meshes, so the keys of parts built before they existed stay valid; used, they count."""
     plain = B.fe_config("coarse", B.library_settings(line_search="residual", rescue_line_searches=("residual",)))
-    assert not {"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches"} & set(plain["solver"])
+    assert not ({"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches", "stall_accept_tol"}
+                & set(plain["solver"]))
     assert "reference_thickness_m" not in plain["mesh"]
     projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
     assert projected["solver"]["line_search"] == "projected"
     assert fingerprint(projected) != fingerprint(plain)
     assert B.fe_config("library-mapped")["mesh"]["reference_thickness_m"] == 1.5e-3
+    relaxed = B.fe_config("coarse", B.library_settings(stall_accept_tol=1e-4))
+    assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
 
 
 def test_cli_synthetic_build_with_figures(tmp_path):
