@@ -139,6 +139,10 @@ class InflationSettings:
         ``InflationResult.timings['n_relaxed_steps']``; its residual is kept in
         ``residual_norms``). Meant for the spots where Newton cycles at 1e-5 around a
         smooth, stable path (a soft local mode at a chamber corner).
+    retry_after_stall : bool
+        True (default): a failed attempt from the predictor is retried once from the
+        last converged state. False: not when it failed by stalling (only after
+        divergence or an inadmissible state).
     gent_stop_fraction : float
         Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
     predictor : {'secant', 'none'}
@@ -177,6 +181,7 @@ class InflationSettings:
     line_search_ratio: float = 0.8
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
+    retry_after_stall: bool = True
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 2
@@ -196,6 +201,8 @@ class InflationSettings:
             del out["rescue_line_searches"]
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
+        if out["retry_after_stall"]:
+            del out["retry_after_stall"]
         return out
 
     def __post_init__(self):
@@ -237,6 +244,8 @@ class InflationSettings:
         if self.stall_accept_tol is not None and not (
                 isinstance(self.stall_accept_tol, (int, float)) and self.residual_tol <= self.stall_accept_tol < 1.0):
             raise ValueError("InflationSettings: `stall_accept_tol` must be None or in [residual_tol, 1)")
+        if not isinstance(self.retry_after_stall, bool):
+            raise ValueError("InflationSettings: `retry_after_stall` must be True or False")
         if not 0.0 < self.gent_stop_fraction <= 1.0:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
@@ -622,7 +631,8 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         else:
             zp = z0
         ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
-        if not ok and zp is not z0:  # retry once from the last converged state
+        retry = s.retry_after_stall or not msg.startswith("stalled")
+        if not ok and zp is not z0 and retry:  # retry once from the last converged state
             ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2
         if not ok:

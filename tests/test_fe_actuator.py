@@ -84,7 +84,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(line_search="wolfe"), dict(line_search_ratio=1.0),
                                  dict(line_search_steps=0), dict(rescue_line_searches=()),
                                  dict(rescue_line_searches=("residual", "exact")),
-                                 dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0)])
+                                 dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
+                                 dict(retry_after_stall=1)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -136,3 +137,30 @@ def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
     tight = inflate(tm, mats, InflationSettings(max_volume_change=0.3))
     p_tight = np.interp(r.volume_change_m3, tight.volume_change_m3, tight.pressure_Pa)
     np.testing.assert_allclose(r.pressure_Pa[1:], p_tight[1:], rtol=1e-4)
+
+
+@pytest.mark.parametrize("retry", [True, False])
+def test_retry_after_a_stalled_predicted_attempt_is_optional(monkeypatch, retry):
+    """A predicted attempt that stalls is retried from the last converged state at the
+    same volume by default, and with ``retry_after_stall=False`` the increment is cut
+    at once."""
+    import actuator_fe.solver as S
+
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
+    calls, real = [], S._guarded
+
+    def guarded(newton, z, vt, v0, settings=None):
+        calls.append(vt)
+        if len(calls) == 2:  # the second step's attempt, the first from the predictor
+            return False, z, None, 4, [1.0], "stalled (scaled residual 1.0e-02 -> 5.0e-03)"
+        return real(newton, z, vt, v0, settings)
+
+    monkeypatch.setattr(S, "_guarded", guarded)
+    r = inflate(tm, mats, InflationSettings(max_volume_change=0.2, retry_after_stall=retry))
+    assert r.stop_reason == "max_volume_reached"
+    if retry:
+        assert calls[2] == calls[1]  # same target volume, from the last state
+    else:
+        assert calls[2] < calls[1]  # cut back
+    assert ("retry_after_stall" in r.settings) and (r.settings["retry_after_stall"] is retry)

@@ -274,7 +274,8 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     configuration while they have the values that reproduce the older solver and
     meshes, so the keys of parts built before they existed stay valid; used, they count."""
     plain = B.fe_config("coarse", B.library_settings(line_search="residual", rescue_line_searches=("residual",)))
-    assert not ({"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches", "stall_accept_tol"}
+    assert not ({"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches", "stall_accept_tol",
+                 "retry_after_stall"}
                 & set(plain["solver"]))
     assert "reference_thickness_m" not in plain["mesh"]
     projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
