@@ -51,6 +51,10 @@ def add_arguments(parser) -> None:
                         help="largest normalised volume change dv/v0 (default: none below the Gent limit; the solver guards at 60)")
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
+    parser.add_argument("--threads", type=int, default=0, metavar="N",
+                        help="BLAS/PARDISO/numba threads (default 0: the environment's). Runs on one "
+                             "thread repeat bitwise; on two, PARDISO's rounding varies from run to run, "
+                             "and at a crease-like spot that can change where a curve stops")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -66,6 +70,8 @@ def _check_args(args) -> None:
         raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
     if not (args.k_stop > 0):
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
+    if args.threads < 0:
+        raise UsageError(f"--threads must be >= 0 (got {args.threads})")
     out = args.out
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a folder")
@@ -120,7 +126,7 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
         for row in zip(*cols.values()):
             w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else int(v) for v in row])
     meta = {k: v for k, v in (tagged.meta or {}).items() if isinstance(v, (int, float, str, bool, dict, list))}
-    doc = {"thickness_mm": args.thickness, "mesh": args.mesh, "half": bool(args.half),
+    doc = {"thickness_mm": args.thickness, "mesh": args.mesh, "half": bool(args.half), "threads": args.threads,
            "units": {"volume_change_m3": "m^3", "pressure_Pa": "Pa", "curvature_per_m": "1/m",
                      "dV": "dv / v0, v0 = 4078.125 mm^3", "P": "p / G, G = 19.43 kPa",
                      "K": "kappa / kappa_ref, kappa_ref = pi / 75 mm",
@@ -138,6 +144,9 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
 
 def run(args) -> int:
     _check_args(args)
+    from actuator_fe.build import limit_threads
+
+    limit_threads(args.threads)
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.solver import InflationSettings, inflate
 
