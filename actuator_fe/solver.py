@@ -388,14 +388,16 @@ class _Newton:
         """
         s, pb = settings or self.s, self.pb
         modified = s.newton == "modified"
-        ev = self.evaluate(z, vt, tangent=False)
+        refresh = not (modified and self.have_factors)
+        # the first iteration's tangent comes with the start's residual (the same
+        # residual either way); it is wasted only when the start has already converged
+        ev = self.evaluate(z, vt, tangent=refresh)
         if not ev.admissible:
             return False, z, ev, 0, [], "inadmissible start"
         rn = self.norm(ev, v0)
         history = [rn]
         if rn < s.residual_tol:
             return True, z, ev, 0, history, ""
-        refresh = not (modified and self.have_factors)
         max_its = s.max_newton_iterations * (3 if modified else 1)  # modified iterations are cheap
         best = (rn, z, ev)
 
@@ -408,7 +410,7 @@ class _Newton:
         for it in range(1, max_its + 1):
             fresh = False
             if refresh:
-                evk = self.evaluate(z, vt, tangent=True)
+                evk = ev if ev.matrix is not None else self.evaluate(z, vt, tangent=True)
                 try:
                     self.solver.factor(evk.matrix)
                 except Exception as exc:  # PARDISO errors, singular factors
