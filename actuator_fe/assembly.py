@@ -353,15 +353,17 @@ class MixedProblem:
         if not admissible:
             return Evaluation(None, None, np.nan, False, min_J, gent_frac)
         Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
-        terms = cavity_terms if HAVE_NUMBA and self.fused_kernels else cavity_volume_terms
-        V, g, H = terms(self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals,
-                        self.cav_dA, self.origin, order=2 if tangent else 1)
+        cav = (self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin)
+        if fused:  # the load stiffness's upper entries times -p_c straight from the kernel
+            V, g, Hu = cavity_terms(*cav, order=2 if tangent else 1, pairs=(self._iu30, self._ju30), scale=-pc)
+        else:
+            V, g, H = cavity_volume_terms(*cav, order=2 if tangent else 1)
+            Hu = -pc * H.reshape(-1, 30, 30)[:, self._iu30, self._ju30] if tangent else None
         g = g.reshape(-1, 30)
         R -= pc * np.bincount(self.cav_udofs.ravel(), weights=g.ravel(), minlength=self.n_total)
         R[self.pc_index] = -(V - target_volume)
         matrix = None
         if tangent:
-            H = H.reshape(-1, 30, 30)
-            mats += [-pc * H[:, self._iu30, self._ju30], -g]
+            mats += [Hu, -g]
             matrix = self.pattern.assemble(mats)
         return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac)

@@ -348,14 +348,20 @@ def scatter_add(data: np.ndarray, values: np.ndarray, keep: np.ndarray, pos: np.
 
 if numba is not None:
     @numba.njit(cache=True, parallel=True)
-    def _cavity_terms_numba(values, grads, nodal_u, X, normals, dA, origin, order):  # pragma: no cover
+    def _cavity_terms_numba(values, grads, nodal_u, X, normals, dA, origin, order, iu, ju, hscale):  # pragma: no cover
+        # with iu, ju (pairs of local dofs 3 n + c, row <= column) the load stiffness is
+        # returned as hscale times those entries, shape (nf, npair); else whole
         nb = values.shape[0]
         nf = values.shape[1]
         Q = values.shape[2]
+        npair = iu.shape[0]
         vol_f = np.zeros(nf)
         g = np.zeros((nf, nb, 3))
-        H = np.zeros((nf, nb, 3, nb, 3)) if order >= 2 else np.zeros((1, nb, 3, nb, 3))
+        full = order >= 2 and npair == 0
+        H = np.zeros((nf, nb, 3, nb, 3)) if full else np.zeros((1, nb, 3, nb, 3))
+        Hu = np.zeros((nf, npair)) if order >= 2 else np.zeros((1, npair))
         for f in numba.prange(nf):
+            Hl = np.zeros((nb, 3, nb, 3))  # this facet's block, summed over its points
             F = np.empty((3, 3))
             cof = np.empty((3, 3))
             x = np.empty(3)
@@ -366,6 +372,7 @@ if numba is not None:
             xe = np.empty((3, 3))
             Gm = np.empty((nb, 3))
             S = np.empty((nb, nb))
+            Mg = np.empty((3, 3, nb))
             for q in range(Q):
                 for i in range(3):
                     s = 0.0
@@ -441,24 +448,47 @@ if numba is not None:
                     for m in range(nb):
                         S[n, m] = (Gm[n, 0] * grads[m, 0, f, q] + Gm[n, 1] * grads[m, 1, f, q]
                                    + Gm[n, 2] * grads[m, 2, f, q])
+                # Mg[c, d, m] = M_cdL dphi_mL, once per point (not once per row node n)
+                for m in range(nb):
+                    gm0 = grads[m, 0, f, q]
+                    gm1 = grads[m, 1, f, q]
+                    gm2 = grads[m, 2, f, q]
+                    for cc in range(3):
+                        for d in range(3):
+                            Mg[cc, d, m] = M[cc, d, 0] * gm0 + M[cc, d, 1] * gm1 + M[cc, d, 2] * gm2
                 for n in range(nb):
                     wv = w * values[n, f, q]
                     for m in range(nb):
-                        gm0 = grads[m, 0, f, q]
-                        gm1 = grads[m, 1, f, q]
-                        gm2 = grads[m, 2, f, q]
                         wS = w * S[n, m]
                         for cc in range(3):
                             for d in range(3):
-                                h1 = wv * (M[cc, d, 0] * gm0 + M[cc, d, 1] * gm1 + M[cc, d, 2] * gm2)
-                                H[f, n, cc, m, d] += h1 + wS * xe[cc, d]
-                                H[f, m, d, n, cc] += h1
-        return vol_f.sum(), g, H
+                                h1 = wv * Mg[cc, d, m]
+                                Hl[n, cc, m, d] += h1 + wS * xe[cc, d]
+                                Hl[m, d, n, cc] += h1
+            if order >= 2:
+                if full:
+                    H[f] = Hl
+                else:
+                    for k in range(npair):
+                        a, b = iu[k], ju[k]
+                        Hu[f, k] = hscale * Hl[a // 3, a % 3, b // 3, b % 3]
+        return vol_f.sum(), g, H, Hu
 
 
-def cavity_terms(values, grads, nodal_u, X, normals, dA, origin, order):
+def cavity_terms(values, grads, nodal_u, X, normals, dA, origin, order, pairs=None, scale=1.0):
     """Compiled `actuator_fe.cavity.cavity_volume_terms` (same arguments and results),
-    parallel over the facets."""
+    parallel over the facets.
+
+    With ``pairs = (iu, ju)`` (local dofs ``3 n + c``, row <= column) the load
+    stiffness comes back as ``scale`` times just those entries, shape (nf, npair),
+    ready for the assembly (no full (nf, 10, 3, 10, 3) array, no gather)."""
     c = np.ascontiguousarray
-    V, g, H = _cavity_terms_numba(c(values), c(grads), c(nodal_u), c(X), c(normals), c(dA), c(origin), int(order))
-    return V, (g if order >= 1 else None), (H if order >= 2 else None)
+    if pairs is None:
+        iu = ju = np.zeros(0, dtype=np.int64)
+    else:
+        iu, ju = (np.ascontiguousarray(a, dtype=np.int64) for a in pairs)
+    V, g, H, Hu = _cavity_terms_numba(c(values), c(grads), c(nodal_u), c(X), c(normals), c(dA), c(origin),
+                                      int(order), iu, ju, float(scale))
+    if order < 2:
+        return V, (g if order >= 1 else None), None
+    return V, g, (H if pairs is None else Hu)

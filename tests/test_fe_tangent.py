@@ -113,3 +113,21 @@ def test_chunked_scatter_sums_like_bincount_and_never_splits_a_target():
         assert "sorted" in str(exc)
     else:
         raise AssertionError("unsorted pos accepted")
+
+
+def test_cavity_kernel_returns_the_scaled_upper_entries_on_request():
+    from actuator_fe.kernels import HAVE_NUMBA, cavity_terms
+
+    if not HAVE_NUMBA:
+        return
+    pb = _problem()
+    z = _random_state(pb, seed=6)
+    U = pb.nodal_displacement(z)
+    Uf = np.transpose(U[pb.cav_nodes], (0, 2, 1))
+    args = (pb.cav_values, pb.cav_grads, Uf, pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
+    V, g, H = cavity_terms(*args, order=2)
+    iu, ju = np.triu_indices(30)
+    V2, g2, Hu = cavity_terms(*args, order=2, pairs=(iu, ju), scale=-2.5)
+    assert V2 == V and np.array_equal(g2, g)
+    assert np.array_equal(Hu, -2.5 * H.reshape(-1, 30, 30)[:, iu, ju])
+    assert np.abs(H).max() > 0
