@@ -104,17 +104,7 @@ class _Part:
     nodes: np.ndarray  # (10, E) scalar P2 node of each local function
     udofs: np.ndarray  # (E, 30) full-vector indices of the local displacement dofs
     pdofs: np.ndarray  # (E, 4) full-vector indices of the local pressure dofs
-    kpp: np.ndarray  # (E, 4, 4) pressure-pressure block (constant)
-
-    @property
-    def kpp_upper(self) -> np.ndarray:
-        """The upper-triangle entries of ``kpp``, shape (E, 10), computed once."""
-        if self._kpp_upper is None:
-            iu, ju = np.triu_indices(4)
-            self._kpp_upper = np.ascontiguousarray(self.kpp[:, iu, ju])
-        return self._kpp_upper
-
-    _kpp_upper: np.ndarray | None = None
+    kpp_upper: np.ndarray  # (E, 10) upper-triangle entries of the constant pressure-pressure block
 
 
 @dataclass
@@ -206,9 +196,10 @@ class MixedProblem:
             pdofs = offset + local[mesh.t[:, elems]].T
             inv_k = materials[name].inverse_bulk_modulus
             kpp = -inv_k * np.einsum("eq,aeq,beq->eab", bu.dx, pvalues, pvalues)
+            iu4, ju4 = np.triu_indices(4)
             c = np.ascontiguousarray  # the compiled kernels want C order: copy once, not per call
             self.parts.append(_Part(name, materials[name], elems, c(grads), c(pvalues), c(bu.dx), c(nodes),
-                                    udofs, pdofs, kpp))
+                                    udofs, pdofs, c(kpp[:, iu4, ju4])))
             offset += verts.size
         self.n_p = offset - self.n_u
         self.n_total = offset + 1
@@ -255,7 +246,7 @@ class MixedProblem:
         # sparsity pattern, upper triangle on the free unknowns
         iu30, ju30 = np.triu_indices(30)
         iu4, ju4 = np.triu_indices(4)
-        self._iu30, self._ju30, self._iu4, self._ju4 = iu30, ju30, iu4, ju4
+        self._iu30, self._ju30 = iu30, ju30
         m = self.full_to_free
         blocks = []
         for part in self.parts:

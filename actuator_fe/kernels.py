@@ -361,7 +361,9 @@ if numba is not None:
         H = np.zeros((nf, nb, 3, nb, 3)) if full else np.zeros((1, nb, 3, nb, 3))
         Hu = np.zeros((nf, npair)) if order >= 2 else np.zeros((1, npair))
         for f in numba.prange(nf):
-            Hl = np.zeros((nb, 3, nb, 3))  # this facet's block, summed over its points
+            # this facet's load stiffness, summed over its points (a stub for order < 2:
+            # residual evaluations then zero nothing)
+            Hl = np.zeros((nb, 3, nb, 3)) if order >= 2 else np.zeros((1, 1, 1, 1))
             F = np.empty((3, 3))
             cof = np.empty((3, 3))
             x = np.empty(3)
