@@ -41,6 +41,9 @@ from actuator_fe.linsolve import SymmetricSolver
 
 __all__ = ["inflate", "InflationSettings", "InflationResult", "StopReason", "REFERENCE_CURVATURE_PER_M"]
 
+#: First word of the message of an attempt abandoned for stalling (`retry_after_stall`).
+_STALLED = "stalled"
+
 #: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
 REFERENCE_CURVATURE_PER_M = math.pi / 0.075
 
@@ -458,7 +461,7 @@ class _Newton:
             if wandering or stalled:
                 # give up early: the caller retries without the predictor (after a
                 # wandering attempt) or with a smaller increment
-                word = "diverging" if wandering else "stalled"
+                word = "diverging" if wandering else _STALLED
                 return relaxed(it, f"{word} (scaled residual {history[0]:.2e} -> {rn:.2e})")
             refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
         return relaxed(max_its, "no convergence in max_newton_iterations")
@@ -633,7 +636,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         else:
             zp = z0
         ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
-        retry = s.retry_after_stall or not msg.startswith("stalled")
+        retry = s.retry_after_stall or not msg.startswith(_STALLED)
         if not ok and zp is not z0 and retry:  # retry once from the last converged state
             ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2

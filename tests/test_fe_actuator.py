@@ -153,7 +153,7 @@ def test_retry_after_a_stalled_predicted_attempt_is_optional(monkeypatch, retry)
     def guarded(newton, z, vt, v0, settings=None):
         calls.append(vt)
         if len(calls) == 2:  # the second step's attempt, the first from the predictor
-            return False, z, None, 4, [1.0], "stalled (scaled residual 1.0e-02 -> 5.0e-03)"
+            return False, z, None, 4, [1.0], f"{S._STALLED} (scaled residual 1.0e-02 -> 5.0e-03)"
         return real(newton, z, vt, v0, settings)
 
     monkeypatch.setattr(S, "_guarded", guarded)
