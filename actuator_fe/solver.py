@@ -34,6 +34,7 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from actuator_fe.assembly import MixedProblem
 from actuator_fe.curvature import fit_circle_curvature
@@ -109,6 +110,15 @@ class InflationSettings:
         iterations and no stall test, before the run stops (see `_rescue`); an empty
         tuple disables it. Rescued steps are counted in
         ``InflationResult.timings['n_rescued_steps']``.
+    pseudo_transient_increments : tuple of float
+        Increments of a second rescue pass, by pseudo-transient continuation (see
+        `_Newton.relax`), tried from the last converged state when the Newton rescue
+        attempts have failed, each with ``rescue_iterations`` iterations; an empty
+        tuple (default) disables it. Counted in
+        ``InflationResult.timings['n_pseudo_transient_steps']``.
+    pseudo_transient_damping : float
+        Initial damping c0 of the pseudo-transient iterations, relative to the
+        displacement block's diagonal.
     newton : {'full', 'modified'}
         'full' (default): a fresh tangent and factorisation every iteration.
         'modified': keep the factors (across steps too) while the residual contracts
@@ -176,6 +186,8 @@ class InflationSettings:
     rescue_increments: tuple = (0.1, 0.2, 0.5, 1.0)
     rescue_iterations: int = 30
     rescue_line_searches: tuple = ("residual",)
+    pseudo_transient_increments: tuple = ()
+    pseudo_transient_damping: float = 0.01
     newton: str = "full"
     refresh_ratio: float = 0.1
     max_backtracks: int = 8
@@ -202,6 +214,8 @@ class InflationSettings:
                 del out[name]
         if tuple(out["rescue_line_searches"]) == ("residual",):
             del out["rescue_line_searches"]
+        if not out["pseudo_transient_increments"]:  # then its damping is inert
+            del out["pseudo_transient_increments"], out["pseudo_transient_damping"]
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
         if out["retry_after_stall"]:
@@ -229,6 +243,10 @@ class InflationSettings:
         if not (self.rescue_line_searches and all(x in ("residual", "projected") for x in self.rescue_line_searches)):
             raise ValueError("InflationSettings: `rescue_line_searches` must be a non-empty sequence of "
                              "'residual' and 'projected'")
+        if not all(isinstance(d, (int, float)) and d > 0 for d in self.pseudo_transient_increments):
+            raise ValueError("InflationSettings: `pseudo_transient_increments` must be positive numbers")
+        if not (isinstance(self.pseudo_transient_damping, (int, float)) and self.pseudo_transient_damping > 0):
+            raise ValueError("InflationSettings: `pseudo_transient_damping` must be > 0")
         if not (isinstance(self.rescue_iterations, int) and self.rescue_iterations >= 1):
             raise ValueError("InflationSettings: `rescue_iterations` must be an integer >= 1")
         if not 0.0 <= self.stall_reduction < 1.0:
@@ -354,6 +372,7 @@ class _Newton:
         self.have_factors = False
         self.n_iterations = 0
         self.n_relaxed = 0
+        self.n_pseudo_transient = 0
         pb = problem
         self.is_u = pb.free < pb.n_u
         self.is_p = (pb.free >= pb.n_u) & (pb.free < pb.pc_index)
@@ -522,6 +541,71 @@ class _Newton:
         return best
 
 
+    def relax(self, z, vt, v0, iterations: int, damping: float):
+        """Pseudo-transient continuation to the target volume ``vt`` from ``z``.
+
+        Each iteration solves (K + c D) dz = -R, with D the displacement block's
+        diagonal at the start (absolute values; the pressure and volume rows are
+        left as they are, so the linearised constraints hold at every iteration),
+        and takes the whole step (halved only while inadmissible). The damping follows
+        the residual (switched evolution relaxation): c <- c min(|R_new| / |R|, 10),
+        so it fades to a Newton iteration as the residual falls, and grows again
+        when it rises. The iterates follow a damped path instead of Newton's tangent
+        jumps; near a crease-like spot that pure Newton attempts cannot pass, this
+        lands in the equilibrium a little further on in some of the cases where
+        Newton wanders (docs/fe-convergence.md). A converged state is exact: the
+        residual is not changed. Returns (ok, z, ev, its, history, msg).
+        """
+        s, pb = self.s, self.pb
+        ev = self.evaluate(z, vt, tangent=True)
+        if not ev.admissible:
+            return False, z, ev, 0, [], "inadmissible start"
+        rn = self.norm(ev, v0)
+        history = [rn]
+        if rn < s.residual_tol:
+            return True, z, ev, 0, history, ""
+        A0 = ev.matrix
+        diag = A0.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
+        if not np.array_equal(A0.indices[diag], np.flatnonzero(self.is_u)):
+            raise ValueError("relax: the tangent's diagonal is not stored first in every row")
+        d_u = np.abs(A0.data[diag])
+        c = float(damping)
+        for it in range(1, iterations + 1):
+            K = ev.matrix  # values copied, the pattern's index arrays shared (kept by PARDISO)
+            A = sp.csr_matrix((K.data.copy(), K.indices, K.indptr), shape=K.shape, copy=False)
+            A.has_canonical_format = True
+            A.data[diag] += c * d_u
+            try:
+                self.solver.factor(A)
+            except Exception as exc:
+                self.have_factors = False
+                return False, z, ev, it, history, f"factorisation failed: {exc}"
+            self.have_factors = False  # the factors are of the damped matrix
+            dz = self.solver.solve(-ev.residual)
+            self.n_iterations += 1
+            if not np.all(np.isfinite(dz)):
+                return False, z, ev, it, history, "non-finite correction"
+            alpha = 1.0
+            for _ in range(s.max_backtracks + 1):
+                zt = z.copy()
+                zt[pb.free] += alpha * dz
+                evt = self.evaluate(zt, vt, tangent=True)
+                if evt.admissible:
+                    break
+                alpha *= 0.5
+            else:
+                return False, z, ev, it, history, "inadmissible states"
+            rnt = self.norm(evt, v0)
+            c = max(c, damping) * 4.0 if alpha < 1.0 else c * min(rnt / rn, 10.0)
+            z, ev, rn = zt, evt, rnt
+            history.append(rn)
+            if rn < s.residual_tol:
+                return True, z, ev, it, history, ""
+            if rn > s.divergence_factor * history[0]:
+                return False, z, ev, it, history, f"diverging (scaled residual {history[0]:.2e} -> {rn:.2e})"
+        return False, z, ev, iterations, history, "no convergence in rescue_iterations"
+
+
 def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = None):
     """`_Newton.run`, with any numerical exception turned into a failed attempt."""
     try:
@@ -531,7 +615,7 @@ def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = No
         return False, z, None, 0, [], f"{type(exc).__name__}: {exc}"
 
 
-def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0):
+def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0, pseudo_transient: bool = False):
     """Last attempts before a continuation stops for a too small increment.
 
     At a crease-like local instability Newton oscillates for any small increment, but
@@ -542,10 +626,29 @@ def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0):
     ``z0`` with ``rescue_iterations`` iterations and no stall test. The path inside
     that increment is not traced (the curve is interpolated across it).
 
+    With ``pseudo_transient``, the second pass: `_Newton.relax` at each of
+    ``pseudo_transient_increments`` instead.
+
     Returns (z, evaluation, iterations, residual history, dV) or None.
     """
     s = newton.s
     its_total = 0
+    for d in s.pseudo_transient_increments if pseudo_transient else ():
+        dv = min(dv_prev + d, s.max_volume_change)
+        if dv <= dv_prev:
+            break
+        try:
+            ok, zn, ev, its, hist, _ = newton.relax(z0, target_volume(dv), v0, s.rescue_iterations,
+                                                    s.pseudo_transient_damping)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, MemoryError):
+            newton.have_factors = False
+            ok, its = False, 0
+        its_total += its
+        if ok:
+            newton.n_pseudo_transient += 1
+            return zn, ev, its_total, hist, dv
+    if pseudo_transient:
+        return None
     for search in s.rescue_line_searches:  # whether an attempt lands is close to chance: vary the search
         persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
                              stall_reduction=0.0, line_search=search)
@@ -645,6 +748,8 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
             if inc >= s.min_increment:
                 continue
             rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0)
+            if rescue is None and s.pseudo_transient_increments:
+                rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0, pseudo_transient=True)
             if rescue is None:
                 if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:
                     reason = StopReason.GENT_LIMIT
@@ -698,7 +803,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
-                   n_relaxed_steps=newton.n_relaxed,
+                   n_relaxed_steps=newton.n_relaxed, n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)
     return InflationResult(
         volume_change_m3=np.asarray(rec["dv"]) * scale,

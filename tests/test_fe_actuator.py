@@ -85,7 +85,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(line_search_steps=0), dict(rescue_line_searches=()),
                                  dict(rescue_line_searches=("residual", "exact")),
                                  dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
-                                 dict(retry_after_stall=1)])
+                                 dict(retry_after_stall=1), dict(pseudo_transient_increments=(0.1, 0.0)),
+                                 dict(pseudo_transient_damping=0.0)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -119,6 +120,39 @@ def test_rescue_attempt_mechanics():
     newton.run = lambda *a: calls.append(a[3].line_search) or run(*a)
     assert _rescue(newton, z0, 0.0, target, v0) is None
     assert calls == ["residual", "projected"]
+
+
+def test_pseudo_transient_rescue_reaches_newtons_state():
+    """`_Newton.relax` (damped iterations, the residual unchanged) converges to the state
+    Newton converges to at the same volume; `_rescue`'s second pass uses it, counts it,
+    and fails as None when its iterations are too few. The settings' fingerprint
+    leaves the pass out while it is disabled (older libraries' keys stay valid)."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver
+    from actuator_fe.solver import _Newton, _rescue
+
+    pb = MixedProblem(load_committed_mesh("actuator_t4.0_half_coarse"), MATERIALS)
+    z0 = pb.zero_state()
+    v0 = pb.cavity_volume(z0)
+    target = lambda dv: v0 + dv * V0_M3 / 2  # noqa: E731 - half model
+    s = InflationSettings(volume_scale_m3=V0_M3, pseudo_transient_increments=(0.3,), rescue_iterations=40,
+                          residual_tol=1e-9)
+    newton = _Newton(pb, s, SymmetricSolver())
+    ok, z_n, ev_n, its_n, _, _ = newton.run(z0, target(0.3), v0)
+    assert ok
+    ok, z_r, ev_r, its_r, hist, msg = newton.relax(z0, target(0.3), v0, 40, s.pseudo_transient_damping)
+    assert ok, msg
+    assert hist[-1] < 1e-9 and its_r >= its_n  # damping costs iterations from a plain start
+    assert abs(z_r[pb.pc_index] - z_n[pb.pc_index]) < 1e-6 * abs(z_n[pb.pc_index])
+    u = slice(0, pb.n_u)
+    assert np.max(np.abs(z_r[u] - z_n[u])) < 1e-5 * np.max(np.abs(z_n[u]))  # 1.1e-6 measured
+    out = _rescue(newton, z0, 0.0, target, v0, pseudo_transient=True)
+    assert out is not None and out[4] == pytest.approx(0.3) and newton.n_pseudo_transient == 1
+    few = _Newton(pb, replace(s, rescue_iterations=1), SymmetricSolver())
+    assert _rescue(few, z0, 0.0, target, v0, pseudo_transient=True) is None and few.n_pseudo_transient == 0
+    assert "pseudo_transient_increments" not in InflationSettings().parameters()
+    assert "pseudo_transient_damping" not in InflationSettings().parameters()
+    assert s.parameters()["pseudo_transient_increments"] == (0.3,)
 
 
 def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
