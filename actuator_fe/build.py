@@ -37,11 +37,11 @@ from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, 
 
 #: The paper's library had 22 thicknesses evenly spaced in [1.5, 4.0] mm.
 PAPER_COUNT = 22
-#: Default: the paper's 22. Every 3rd of them (8, neighbours 0.71 mm apart) was
-#: tried first: on the converged `library` mesh its leave-one-out error in K reached
-#: 4.51 % of a curve's range at t = 2.214 mm (target 2 %; K is convex in t at the thin
-#: end), see library/README.md.
-DEFAULT_COUNT = PAPER_COUNT
+#: Default: 8 (every third of the paper's 22, neighbours 0.357 mm apart). On the
+#: `library` mesh (one topology mapped onto every t) the curves are smooth in t and the
+#: leave-one-out error of 8 thicknesses is within the 2 % target (library/README.md);
+#: on per-thickness meshes (`library-remeshed`) it was not, even with 22.
+DEFAULT_COUNT = 8
 #: Mesh preset of the shipped library.
 DEFAULT_PRESET = "library"
 #: Minimum number of converged points for a curve to enter the library.

@@ -352,18 +352,19 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: the pressure at fixed volume is most sensitive to the top layer (then to the
 #: chamber region), hardly to the Elite layer or the channels, so ``library`` refines
 #: the top layer to t / 1.5 and the chamber walls to 2.5 mm on a 4 mm background.
-#: ``library-mapped`` meshes t = 1.5 mm with ``library``'s sizes and maps that mesh onto
-#: every thickness: one topology, so P and K are smooth in t (meshing each t on its own
-#: makes K jump by up to 3 % of its range between neighbours), but its stretched
-#: elements at large t stop more curves early (docs/fe-convergence.md), so the shipped
-#: library stays on ``library``.
+#: ``library`` meshes t = 1.5 mm with these sizes and maps that mesh onto every
+#: thickness: one topology, so P and K are smooth in t (meshing each t on its own,
+#: ``library-remeshed``, the shipped library's preset until the sixth session, makes K
+#: jump by up to 3 % of its range between neighbours). With the 4-point quadrature its
+#: stretched elements at large t stopped most thick curves early; with the 14-point
+#: rule (the solver's default since then) they run to the Gent limit.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
                       chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3)
 PRESETS: dict[str, MeshPreset] = {
     "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
-    "library": MeshPreset(**_LIBRARY_SIZES, description="the shipped library"),
-    "library-mapped": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
-                                 description="library's sizes at t = 1.5 mm, mapped onto every t"),
+    "library": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
+                          description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
+    "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
     "fine": preset_family(3.0e-3, 1.5, "mesh-convergence studies"),
     "finer": preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
 }

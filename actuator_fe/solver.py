@@ -161,7 +161,12 @@ class InflationSettings:
     predictor : {'secant', 'none'}
         Start of each step.
     quadrature_order : int
-        Tetrahedral quadrature order (2, 5, 6 or 7: positive weights).
+        Tetrahedral quadrature order (2, 5, 6 or 7: positive weights). Default 5
+        (14 points per tetrahedron). The 4-point rule (order 2, the default until the
+        sixth session) under-integrates the P2 elements' nonlinear stresses: P is about
+        4 % lower at large volumes, and the continuation stalls at crease-like spots
+        that order 5 passes (`library` t = 2.452 mm: stop at dV = 14.04 with order 2,
+        the Gent limit at 32.27 with order 5; docs/fe-convergence.md).
     linear_solver : {'auto', 'pardiso', 'superlu'}
         Sparse direct solver.
     volume_scale_m3 : float or None
@@ -199,7 +204,7 @@ class InflationSettings:
     retry_after_stall: bool = True
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
-    quadrature_order: int = 2
+    quadrature_order: int = 5
     linear_solver: str = "auto"
     volume_scale_m3: float | None = None
 

@@ -281,7 +281,7 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
     assert projected["solver"]["line_search"] == "projected"
     assert fingerprint(projected) != fingerprint(plain)
-    assert B.fe_config("library-mapped")["mesh"]["reference_thickness_m"] == 1.5e-3
+    assert B.fe_config("library")["mesh"]["reference_thickness_m"] == 1.5e-3
     relaxed = B.fe_config("coarse", B.library_settings(stall_accept_tol=1e-4))
     assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
 
