@@ -59,9 +59,10 @@ def assert_same_library(a_path, b_path):
 
 
 # ------------------------------------------------------------------- plan ----
-def test_default_thicknesses_are_the_papers_22():
-    t22 = B.default_thicknesses()
+def test_default_thicknesses_are_every_third_of_the_papers_22():
+    t22 = B.default_thicknesses(B.PAPER_COUNT)
     assert t22.size == B.PAPER_COUNT == 22 and t22[0] == 1.5e-3 and t22[-1] == 4.0e-3
+    assert B.default_thicknesses().size == B.DEFAULT_COUNT == 8
     np.testing.assert_allclose(np.diff(t22), 2.5e-3 / 21)
     t = B.default_thicknesses(8)
     # every 3rd: the same part-file keys (nanometres), so a 22-build resumes from an 8-build

@@ -49,30 +49,21 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
         assert np.all(np.diff(K) < 0), (frac, K)
 
 
-#: Up to this dV the shipped library meets the 2 % leave-one-out target in P and K.
-LOO_TARGET_DV = 8.0
-
-
-def test_leave_one_out_error_within_target_up_to_moderate_volumes(lib):
-    """Each interior thickness predicted from its two neighbours (twice the library's
-    spacing) within 2 % of its range, over dV <= 8 (measured: P 0.78 %, K 1.44 %)."""
-    m = lib.dV <= LOO_TARGET_DV
-    errs = leave_one_out(lib.thickness_m, lib.dV[m], lib.P[:, m], lib.K[:, m])
-    print(f"\nleave-one-out over dV <= {LOO_TARGET_DV:g}: max P {max(e.P_rel for e in errs):.2%}, "
-          f"max K {max(e.K_rel for e in errs):.2%}")
-    assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "measured on the shipped 22-thickness library (built to the Gent limit): over the full "
-    "range K errs 4.37 % of its range at t = 2.214 mm (P 1.16 %); not a spacing error "
-    "(8 thicknesses gave 4.51 %) but remeshing noise: each t has its own mesh topology, "
-    "and the library on one mapped mesh meets the target (library/mapped/README.md)"))
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
-    spacing) within 2 % of its range, over each curve's whole valid range."""
+    spacing, 0.71 mm) within 2 % of its range, over the range both neighbours cover.
+    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.31 %,
+    K 1.39 % (the 22-thickness library meshed per thickness that it replaced: P 1.16 %,
+    K 4.37 %)."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
+    print(f"\nleave-one-out: max P {max(e.P_rel for e in errs):.2%}, max K {max(e.K_rel for e in errs):.2%}")
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
+
+
+def test_one_mesh_topology_for_every_thickness(lib):
+    """The smoothness in t comes from the mapped mesh: every curve has the same dofs."""
+    assert lib.attrs["mesh"]["parameters"]["reference_thickness_m"] == pytest.approx(1.5e-3)
+    assert len({c.meta["n_dofs"] for c in lib.raw}) == 1
 
 
 @pytest.fixture(scope="module")
@@ -97,12 +88,12 @@ def test_fig3_cases_run_inside_the_library(fig3):
 
 
 def test_fig3c_both_bend_nearly_together(fig3):
-    """Paper: both to about 40 1/m together. Measured on the shipped library: 19.3 and
-    15.9 1/m, peaks 0.4 s apart (the FE actuators bend about half as much)."""
+    """Paper: both to about 40 1/m together. Measured on the shipped library: 18.8 and
+    16.4 1/m, peaks 0.26 s apart (the FE actuators bend about half as much)."""
     k1, k2 = _kmax(fig3["fig3c"])
     t1, t2 = _tmax(fig3["fig3c"])
     assert k2 == pytest.approx(k1, rel=0.25) and abs(t2 - t1) < 1.0
-    assert k1 == pytest.approx(19.3, rel=0.1)
+    assert k1 == pytest.approx(18.8, rel=0.1)
 
 
 def test_fig3d_actuator_2_bends_later_and_less(fig3):
@@ -112,28 +103,7 @@ def test_fig3d_actuator_2_bends_later_and_less(fig3):
 
 
 def test_fig3e_both_reach_the_same_curvature_at_different_times(fig3):
-    """Paper: both about 45 1/m, at different times. Measured: 22.8 and 23.5 1/m, peaks
-    at 2.50 s and 4.45 s."""
+    """Paper: both about 45 1/m, at different times. Measured: 22.9 and 23.7 1/m, peaks
+    at 2.50 s and 4.41 s."""
     (k1, k2), (t1, t2) = _kmax(fig3["fig3e"]), _tmax(fig3["fig3e"])
     assert k2 == pytest.approx(k1, rel=0.1) and t2 - t1 > 1.0
-
-
-MAPPED = SHIPPED.parent / "mapped" / "actuators.h5"
-
-
-@pytest.mark.skipif(not MAPPED.is_file(), reason=f"no mapped-mesh library at {MAPPED}")
-def test_mapped_mesh_library_is_smooth_in_thickness():
-    """The library built on one mesh topology (the t = 1.5 mm mesh mapped onto every t)
-    meets the leave-one-out target over each curve's whole valid range (measured:
-    P 0.05 %, K 0.21 %; with only every second thickness, each predicted from its
-    neighbours in that subset: P 0.15 %, K 0.63 %), where the shipped one, meshed per
-    thickness, errs 4.37 % in K. Its shorter valid ranges are the price."""
-    mapped = read_library(MAPPED)
-    assert mapped.attrs["mesh"]["parameters"]["reference_thickness_m"] == pytest.approx(1.5e-3)
-    errs = leave_one_out(mapped.thickness_m, mapped.dV, mapped.P, mapped.K)
-    assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
-    half = np.arange(0, mapped.thickness_m.size, 2)
-    errs = leave_one_out(mapped.thickness_m[half], mapped.dV, mapped.P[half], mapped.K[half])
-    assert max(e.K_rel for e in errs) < 0.02
-    plateau = np.array([curve_plateau(c).pressure_Pa for c in mapped.raw])
-    assert np.all(np.diff(plateau) > 0)
