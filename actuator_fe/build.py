@@ -250,8 +250,8 @@ def library_settings(**overrides):
     """The solver settings of a library build: the solver's defaults (each curve goes on
     to K = 2, the Gent limit or a failure), with volumes normalised by the library's v0
     so that every thickness steps through the same dV. A curve to the Gent limit costs
-    1.7-3.0 times one to dV = 20 (coarse t = 1.5 / 2.9 / 4 mm: 155 / 253 / 252 s against
-    94 / 89 / 85 s); ``max_volume_change`` (``--max-dv``) caps it."""
+    1.7-3.0 times one to dV = 20 (coarse t = 1.5 / 2.9 / 4 mm, 4-point quadrature:
+    155 / 253 / 252 s against 94 / 89 / 85 s); ``max_volume_change`` (``--max-dv``) caps it."""
     from .constants import V0_M3
     from .solver import InflationSettings
 

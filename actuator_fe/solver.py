@@ -71,9 +71,9 @@ class InflationSettings:
     ----------
     max_volume_change : float
         Largest normalised volume change ``dV``; stops there. The default (60) is a
-        guard beyond the physical stops: on the coarse actuators the continuation ends
-        at the Gent limit at dV = 25.1 (t = 1.5 mm), 34.4 (2.9 mm) and 32.4 (4 mm). The
-        library build uses the same default.
+        guard beyond the physical stops: on the coarse actuators the continuation ended
+        (4-point quadrature) at the Gent limit at dV = 25.1 (t = 1.5 mm), 34.4 (2.9 mm)
+        and 32.4 (4 mm). The library build uses the same default.
     initial_increment, min_increment, max_increment : float
         Normalised volume increments of the continuation.
     growth : float
