@@ -36,15 +36,18 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.meshing import actuator_mesh
 
+    from actuator_fe.solver import InflationSettings
+
     tagged = actuator_mesh(thickness_mm, preset=preset, half=True)
-    pb = MixedProblem(tagged, {"ecoflex": ecoflex(), "elite": elite_double()})
+    order = InflationSettings().quadrature_order  # the solver's default, as in a library build
+    pb = MixedProblem(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=order)
     rng = np.random.default_rng(0)
     z = pb.zero_state()
     z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
     z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
     z[pb.pc_index] = 1e3
     v = pb.cavity_volume(z)
-    out = dict(preset=preset, dofs=pb.n_free, nnz=pb.pattern.nnz)
+    out = dict(preset=preset, dofs=pb.n_free, nnz=pb.pattern.nnz, order=order)
     out["residual_s"] = _best(lambda: pb.evaluate(z, v, tangent=False), repeat)
     out["tangent_s"] = _best(lambda: pb.evaluate(z, v, tangent=True), repeat)
     pb.fused_kernels = False
@@ -65,7 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     print(f"assembly benchmark, t = {args.thickness} mm, half model, {os.cpu_count()} CPUs, "
-          f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}; best of {args.repeat}")
+          f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}; best of {args.repeat}; "
+          f"quadrature order: the solver's default")
     print(f"{'preset':>8} {'dofs':>7} {'nnz':>8} {'R[s]':>7} {'R_numpy[s]':>10} {'ratio':>6} "
           f"{'K[s]':>7} {'K_1chunk[s]':>11} {'ratio':>6}")
     for preset in args.presets:
