@@ -155,6 +155,29 @@ def test_pseudo_transient_rescue_reaches_newtons_state():
     assert s.parameters()["pseudo_transient_increments"] == (0.3,)
 
 
+@pytest.mark.parametrize("increments", [(), (0.05,)])
+def test_pseudo_transient_pass_follows_a_failed_newton_rescue(monkeypatch, increments):
+    """`inflate` runs the pseudo-transient pass only when it is enabled and only after the
+    Newton rescue has failed (an unreachable tolerance makes every attempt fail)."""
+    import actuator_fe.solver as S
+
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
+    calls, real = [], S._rescue
+
+    def rescue(newton, z0, dv_prev, target_volume, v0, pseudo_transient=False):
+        calls.append(pseudo_transient)
+        return real(newton, z0, dv_prev, target_volume, v0, pseudo_transient)
+
+    monkeypatch.setattr(S, "_rescue", rescue)
+    s = InflationSettings(max_volume_change=0.3, residual_tol=1e-17, max_newton_iterations=3,
+                          rescue_increments=(0.05,), rescue_iterations=2, pseudo_transient_increments=increments)
+    r = inflate(tm, mats, s)
+    assert r.stop_reason == "increment_below_minimum"
+    assert calls == ([False, True] if increments else [False])
+    assert r.timings["n_pseudo_transient_steps"] == 0
+
+
 def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
     """With an unreachable tolerance (below the residual's rounding floor) Newton
     stalls at every step: without `stall_accept_tol` the run stops at once; with it,
