@@ -403,6 +403,17 @@ class _Newton:
                          + float(np.sum((r[self.is_p] / self.solid_volume) ** 2))
                          + float(np.sum((r[self.is_c] / v0) ** 2)))
 
+    def _start(self, z, vt, v0, s: InflationSettings, tangent: bool):
+        """Evaluate an attempt's start: (evaluation, scaled residual, None), or with the
+        attempt's result in place of None when the start is inadmissible or converged."""
+        ev = self.evaluate(z, vt, tangent=tangent)
+        if not ev.admissible:
+            return ev, math.inf, (False, z, ev, 0, [], "inadmissible start")
+        rn = self.norm(ev, v0)
+        if rn < s.residual_tol:
+            return ev, rn, (True, z, ev, 0, [rn], "")
+        return ev, rn, None
+
     def run(self, z, vt, v0, settings: InflationSettings | None = None):
         """Iterate from ``z`` to the target volume ``vt``; returns (ok, z, ev, its, history, msg).
 
@@ -418,13 +429,10 @@ class _Newton:
         refresh = not (modified and self.have_factors)
         # the first iteration's tangent comes with the start's residual (the same
         # residual either way); it is wasted only when the start has already converged
-        ev = self.evaluate(z, vt, tangent=refresh)
-        if not ev.admissible:
-            return False, z, ev, 0, [], "inadmissible start"
-        rn = self.norm(ev, v0)
+        ev, rn, done = self._start(z, vt, v0, s, tangent=refresh)
+        if done is not None:
+            return done
         history = [rn]
-        if rn < s.residual_tol:
-            return True, z, ev, 0, history, ""
         max_its = s.max_newton_iterations * (3 if modified else 1)  # modified iterations are cheap
         best = (rn, z, ev)
 
@@ -562,13 +570,10 @@ class _Newton:
         residual is not changed. Returns (ok, z, ev, its, history, msg).
         """
         s, pb = self.s, self.pb
-        ev = self.evaluate(z, vt, tangent=True)
-        if not ev.admissible:
-            return False, z, ev, 0, [], "inadmissible start"
-        rn = self.norm(ev, v0)
+        ev, rn, done = self._start(z, vt, v0, s, tangent=True)
+        if done is not None:
+            return done
         history = [rn]
-        if rn < s.residual_tol:
-            return True, z, ev, 0, history, ""
         A0 = ev.matrix
         diag = A0.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
         if not np.array_equal(A0.indices[diag], np.flatnonzero(self.is_u)):
@@ -611,13 +616,19 @@ class _Newton:
         return False, z, ev, iterations, history, "no convergence in rescue_iterations"
 
 
-def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = None):
-    """`_Newton.run`, with any numerical exception turned into a failed attempt."""
+def _safely(newton: _Newton, attempt, z, *args):
+    """``attempt(z, *args)`` (`_Newton.run` or `_Newton.relax`), with any numerical
+    exception turned into a failed attempt."""
     try:
-        return newton.run(z, vt, v0, settings)
+        return attempt(z, *args)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, MemoryError) as exc:
         newton.have_factors = False
         return False, z, None, 0, [], f"{type(exc).__name__}: {exc}"
+
+
+def _guarded(newton: _Newton, z, vt, v0, settings: InflationSettings | None = None):
+    """`_Newton.run`, with any numerical exception turned into a failed attempt."""
+    return _safely(newton, newton.run, z, vt, v0, settings)
 
 
 def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0, pseudo_transient: bool = False):
@@ -637,33 +648,26 @@ def _rescue(newton: _Newton, z0, dv_prev: float, target_volume, v0, pseudo_trans
     Returns (z, evaluation, iterations, residual history, dV) or None.
     """
     s = newton.s
-    its_total = 0
-    for d in s.pseudo_transient_increments if pseudo_transient else ():
-        dv = min(dv_prev + d, s.max_volume_change)
-        if dv <= dv_prev:
-            break
-        try:
-            ok, zn, ev, its, hist, _ = newton.relax(z0, target_volume(dv), v0, s.rescue_iterations,
-                                                    s.pseudo_transient_damping)
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError, MemoryError):
-            newton.have_factors = False
-            ok, its = False, 0
-        its_total += its
-        if ok:
-            newton.n_pseudo_transient += 1
-            return zn, ev, its_total, hist, dv
     if pseudo_transient:
-        return None
-    for search in s.rescue_line_searches:  # whether an attempt lands is close to chance: vary the search
-        persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
-                             stall_reduction=0.0, line_search=search)
-        for d in s.rescue_increments:
+        passes = [(s.pseudo_transient_increments,
+                   lambda vt: _safely(newton, newton.relax, z0, vt, v0, s.rescue_iterations,
+                                      s.pseudo_transient_damping))]
+    else:  # whether an attempt lands is close to chance: vary the search
+        passes = []
+        for search in s.rescue_line_searches:
+            persistent = replace(s, max_newton_iterations=s.rescue_iterations, stall_iterations=s.rescue_iterations,
+                                 stall_reduction=0.0, line_search=search)
+            passes.append((s.rescue_increments, lambda vt, p=persistent: _guarded(newton, z0, vt, v0, p)))
+    its_total = 0
+    for increments, attempt in passes:
+        for d in increments:
             dv = min(dv_prev + d, s.max_volume_change)
             if dv <= dv_prev:
                 break
-            ok, zn, ev, its, hist, _ = _guarded(newton, z0, target_volume(dv), v0, persistent)
+            ok, zn, ev, its, hist, _ = attempt(target_volume(dv))
             its_total += its
             if ok:
+                newton.n_pseudo_transient += bool(pseudo_transient)
                 return zn, ev, its_total, hist, dv
     return None
 
