@@ -10,7 +10,8 @@ numba's threads (``NUMBA_NUM_THREADS``; the library build sets one per worker).
 Measured on the coarse t = 2.9 mm actuator (24.5k unknowns, 2 cores, idle machine):
 one tangent evaluation 0.093 s before, 0.060 s compiled on one thread, 0.053 s on
 two; one residual evaluation 0.023 s -> 0.014 s. Without numba the numpy einsums are
-used (same result).
+used (same result). Since the seventh session the fused tangent contracts the
+material tangent in closed form instead of forming it (`mixed_tangent`).
 """
 
 from __future__ import annotations
@@ -102,68 +103,94 @@ if numba is not None:
                                  Kuu_out, Kup_out)
         return Kuu_out, Kup_out
 
-    @numba.njit(cache=True)
+    # fastmath without nnan/ninf: contraction and reassociation only (the rounding
+    # differs from the plain loops by a few ulp; the results stay deterministic)
+    @numba.njit(cache=True, fastmath={"contract", "reassoc", "arcp", "nsz"})
     def _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, e0, e1, Kuu_out, Kup_out):  # pragma: no cover
+        # The tangent dP_cJ/dF_dL contracted with the gradients in closed form: with
+        # b_nc = g_n . F_c, h_nc = g_n . F^-T_c (rows c of F and F^-T) and
+        # gg_nm = g_n . g_m, block (n c, m d) of the element matrix is, per point,
+        #   u_nc b_md + v_nc h_md + beta h_nd h_mc + 2 c1 gg_nm delta_cd
+        # (u, v linear in b, h), so no 3x3x3x3 tangent is formed; see mixed_tangent.
         Q = grads.shape[3]
         npair = iu.shape[0]
-        A = np.empty((3, 3, 3, 3))
-        T = np.empty((3, 3, 3, 10))
         K = np.empty((30, 30))
+        Kup = np.empty((30, 4))
         FiT = np.empty((3, 3))
-        D = np.empty((3, 3))
         cof = np.empty((3, 3))
+        f = np.empty((3, 3))
+        g = np.empty((10, 3))
+        b = np.empty(30)
+        h = np.empty(30)
+        u = np.empty(30)
+        v = np.empty(30)
+        gg = np.empty(10)
         for e in range(e0, e1):
             K[:, :] = 0.0
+            Kup[:, :] = 0.0
             for q in range(Q):
-                f = F[:, :, e, q]
+                for i in range(3):
+                    for j in range(3):
+                        f[i, j] = F[i, j, e, q]
                 _cofactor_into(f, cof)
                 J = f[0, 0] * cof[0, 0] + f[0, 1] * cof[0, 1] + f[0, 2] * cof[0, 2]
+                inv_J = 1.0 / J
                 I1 = 0.0
                 for i in range(3):
                     for j in range(3):
-                        FiT[i, j] = cof[i, j] / J
+                        FiT[i, j] = cof[i, j] * inv_J
                         I1 += f[i, j] * f[i, j]
                 a = 1.0 / np.cbrt(J) ** 2
-                for i in range(3):
-                    for j in range(3):
-                        D[i, j] = a * (2.0 * f[i, j] - (2.0 / 3.0) * I1 * FiT[i, j])
                 wq = w[e, q]
                 c1 = a * d1[e, q] * wq
-                c2 = d2[e, q] * wq
+                s2 = d2[e, q] * wq * a * a
                 cp = p[e, q] * J * wq
-                for i in range(3):
-                    for jj in range(3):
-                        for k in range(3):
-                            for L in range(3):
-                                v = (c2 * D[i, jj] * D[k, L]
-                                     + c1 * (-(4.0 / 3.0) * (f[i, jj] * FiT[k, L] + FiT[i, jj] * f[k, L])
-                                             + (4.0 / 9.0) * I1 * FiT[i, jj] * FiT[k, L]
-                                             + (2.0 / 3.0) * I1 * FiT[i, L] * FiT[k, jj])
-                                     + cp * (FiT[i, jj] * FiT[k, L] - FiT[i, L] * FiT[k, jj]))
-                                if i == k and jj == L:
-                                    v += 2.0 * c1
-                                A[i, jj, k, L] = v
-                for c in range(3):
-                    for jj in range(3):
-                        for d in range(3):
-                            for m in range(10):
-                                T[c, jj, d, m] = (A[c, jj, d, 0] * grads[m, 0, e, q] + A[c, jj, d, 1] * grads[m, 1, e, q]
-                                                  + A[c, jj, d, 2] * grads[m, 2, e, q])
+                # c2 D(x)D with D = a (2 F - 2/3 I1 F^-T), the F(x)F^-T terms and the
+                # F^-T(x)F^-T terms, written in b and h
+                mbb = 4.0 * s2
+                mbh = -(4.0 / 3.0) * (s2 * I1 + c1)
+                mhh = (4.0 / 9.0) * I1 * (s2 * I1 + c1) + cp
+                beta = (2.0 / 3.0) * c1 * I1 - cp  # the F^-T_cL F^-T_dJ term
                 for n in range(10):
                     g0 = grads[n, 0, e, q]
                     g1 = grads[n, 1, e, q]
                     g2 = grads[n, 2, e, q]
+                    g[n, 0] = g0
+                    g[n, 1] = g1
+                    g[n, 2] = g2
                     for c in range(3):
-                        row = 3 * n + c
-                        for m in range(n, 10):
-                            for d in range(3):
-                                K[row, 3 * m + d] += g0 * T[c, 0, d, m] + g1 * T[c, 1, d, m] + g2 * T[c, 2, d, m]
-                        # coupling: cof_cJ dN_nJ N_a w
-                        s = (cof[c, 0] * g0 + cof[c, 1] * g1 + cof[c, 2] * g2) * wq
-                        for b in range(4):
-                            Kup_out[e, row, b] += s * pvalues[b, e, q]
+                        bi = g0 * f[c, 0] + g1 * f[c, 1] + g2 * f[c, 2]
+                        hi = g0 * FiT[c, 0] + g1 * FiT[c, 1] + g2 * FiT[c, 2]
+                        b[3 * n + c] = bi
+                        h[3 * n + c] = hi
+                        u[3 * n + c] = mbb * bi + mbh * hi
+                        v[3 * n + c] = mbh * bi + mhh * hi
+                for n in range(10):
+                    hn0 = h[3 * n]
+                    hn1 = h[3 * n + 1]
+                    hn2 = h[3 * n + 2]
+                    for m in range(n, 10):
+                        gg[m] = 2.0 * c1 * (g[n, 0] * g[m, 0] + g[n, 1] * g[m, 1] + g[n, 2] * g[m, 2])
+                    for c in range(3):
+                        i = 3 * n + c
+                        ui = u[i]
+                        vi = v[i]
+                        for m in range(n, 10):  # row node <= column node: computed
+                            j = 3 * m
+                            bh = beta * h[j + c]
+                            K[i, j] += ui * b[j] + vi * h[j] + bh * hn0
+                            K[i, j + 1] += ui * b[j + 1] + vi * h[j + 1] + bh * hn1
+                            K[i, j + 2] += ui * b[j + 2] + vi * h[j + 2] + bh * hn2
+                            K[i, j + c] += gg[m]
+                        # coupling: cof_cJ dN_nJ N_a w = J h_nc N_a w
+                        s = J * wq * h[i]
+                        for bb in range(4):
+                            Kup[i, bb] += s * pvalues[bb, e, q]
             for k in range(npair):
-                Kuu_out[e, k] = K[iu[k], ju[k]]  # row node <= column node: computed
+                Kuu_out[e, k] = K[iu[k], ju[k]]
+            for i in range(30):
+                for bb in range(4):
+                    Kup_out[e, i, bb] = Kup[i, bb]
 
 
 def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
@@ -171,8 +198,13 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
 
     For energies ``W = psi(I1bar) + p (J - 1)`` the tangent is
     ``psi'' D (x) D + psi' dD/dF + p J (F^-T (x) F^-T - F^-T_iL F^-T_kJ)`` with
-    ``D = dI1bar/dF``; it is formed point by point and contracted at once, never
-    stored (the numpy path stores it: `point_response`).
+    ``D = dI1bar/dF``. It is never formed: every term is a product of the
+    gradients contracted with rows of F and F^-T (``b_nc = dN_n . F_c``,
+    ``h_nc = dN_n . F^-T_c``) or with each other, so a block entry costs three
+    multiply-adds per point instead of the two-stage contraction of a 3x3x3x3
+    tensor (0.61x the time of that kernel on the `library` Ecoflex part, same
+    results to 5e-16; `make bench-assembly` times both). The numpy path stores the
+    tangent: `point_response`.
 
     Parameters
     ----------

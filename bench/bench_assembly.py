@@ -3,9 +3,15 @@
 On the actuator at t = 2.9 mm, per mesh preset, at a small random state: the compiled
 path (fused residual and tangent kernels, target-sorted scatter in parallel chunks)
 against references run in the same process, so the printed ratios hold on a noisy
-machine: the numpy residual path (``fused_kernels = False`` for the residual), and the
-same scatter in one sequential chunk. Each timing is the best of ``--repeat`` rounds.
-Not a test: it measures.
+machine: the numpy residual path (``fused_kernels = False`` for the residual), the
+tangent with the previous fused kernel (the 3x3x3x3 tangent formed at every point,
+`bench/tangent_reference.py`) in place of the closed-form contraction, and the same
+scatter in one sequential chunk. Each timing is the best of ``--repeat`` rounds, the
+candidates interleaved. The last columns estimate the ratio of ``make bench-fe``, (time
+per full Newton iteration) / (one factorisation), as (tangent + residual + factorisation
++ solve) / factorisation at this state, with either tangent kernel (a full Newton
+iteration evaluates one tangent and, for the line search, at least one residual). Not
+a test: it measures.
 
     python bench/bench_assembly.py [--presets coarse library] [--repeat 5]
 """
@@ -20,18 +26,27 @@ import time
 import numpy as np
 
 
-def _best(f, repeat: int, inner: int = 3) -> float:
-    f()
-    best = np.inf
+def _best(fns: dict, repeat: int, inner: int = 3) -> dict:
+    """Best time per call of each of ``fns`` (name -> (setup, call)), the candidates
+    interleaved round by round so that a slow spell of the machine hits them all."""
+    for setup, f in fns.values():
+        setup()
+        f()  # compile and warm up
+    best = {name: np.inf for name in fns}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(inner):
-            f()
-        best = min(best, (time.perf_counter() - t0) / inner)
+        for name, (setup, f) in fns.items():
+            setup()
+            t0 = time.perf_counter()
+            for _ in range(inner):
+                f()
+            best[name] = min(best[name], (time.perf_counter() - t0) / inner)
     return best
 
 
 def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
+    from tangent_reference import tensor_tangent
+
+    import actuator_fe.assembly as assembly
     from actuator_fe.assembly import MixedProblem
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.meshing import actuator_mesh
@@ -48,17 +63,44 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
     z[pb.pc_index] = 1e3
     v = pb.cavity_volume(z)
     out = dict(preset=preset, dofs=pb.n_free, nnz=pb.pattern.nnz, order=order)
-    out["residual_s"] = _best(lambda: pb.evaluate(z, v, tangent=False), repeat)
-    out["tangent_s"] = _best(lambda: pb.evaluate(z, v, tangent=True), repeat)
-    pb.fused_kernels = False
-    out["residual_numpy_s"] = _best(lambda: pb.evaluate(z, v, tangent=False), repeat)
-    pb.fused_kernels = True
     pattern = pb.pattern
     chunked = pattern._bounds
-    pattern._bounds = [np.array([0, k.size], dtype=np.int64) for k in pattern._keep]
-    out["tangent_one_chunk_s"] = _best(lambda: pb.evaluate(z, v, tangent=True), repeat)
-    pattern._bounds = chunked
+    one_chunk = [np.array([0, k.size], dtype=np.int64) for k in pattern._keep]
+    closed_form = assembly.mixed_tangent
+
+    def tensor(*a):
+        return tensor_tangent(*(np.ascontiguousarray(x) for x in a))
+
+    def config(fused=True, bounds=chunked, kernel=closed_form):
+        def setup():
+            pb.fused_kernels = fused
+            pattern._bounds = bounds
+            assembly.mixed_tangent = kernel
+        return setup
+
+    try:
+        out.update(_best(dict(
+            residual_s=(config(), lambda: pb.evaluate(z, v, tangent=False)),
+            residual_numpy_s=(config(fused=False), lambda: pb.evaluate(z, v, tangent=False)),
+            tangent_s=(config(), lambda: pb.evaluate(z, v, tangent=True)),
+            tangent_tensor_s=(config(kernel=tensor), lambda: pb.evaluate(z, v, tangent=True)),
+            tangent_one_chunk_s=(config(bounds=one_chunk), lambda: pb.evaluate(z, v, tangent=True)),
+        ), repeat))
+    finally:
+        config()()
+    # one factorisation and one solve of this matrix, for the per-iteration estimate
+    from actuator_fe.linsolve import SymmetricSolver
+    ev = pb.evaluate(z, v, tangent=True)
+    solver = SymmetricSolver("auto")
+    out.update(_best(dict(factor_s=(lambda: None, lambda: solver.factor(ev.matrix)),
+                          solve_s=(lambda: None, lambda: solver.solve(ev.residual))), max(repeat // 2, 1), inner=1))
+    solver.release()
     return out
+
+
+def iteration(r: dict, tangent_s: float) -> float:
+    """Estimated (time per full Newton iteration) / (one factorisation)."""
+    return (tangent_s + r["residual_s"] + r["factor_s"] + r["solve_s"]) / r["factor_s"]
 
 
 def main(argv=None) -> int:
@@ -71,12 +113,15 @@ def main(argv=None) -> int:
           f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}; best of {args.repeat}; "
           f"quadrature order: the solver's default")
     print(f"{'preset':>8} {'dofs':>7} {'nnz':>8} {'R[s]':>7} {'R_numpy[s]':>10} {'ratio':>6} "
-          f"{'K[s]':>7} {'K_1chunk[s]':>11} {'ratio':>6}")
+          f"{'K[s]':>7} {'K_tensor[s]':>11} {'ratio':>6} {'K_1chunk[s]':>11} {'ratio':>6} {'fact[s]':>7} "
+          f"{'it/fact':>7} {'tensor':>7}")
     for preset in args.presets:
         r = measure(preset, args.thickness, args.repeat)
         print(f"{preset:>8} {r['dofs']:>7d} {r['nnz']:>8d} {r['residual_s']:>7.4f} {r['residual_numpy_s']:>10.4f} "
               f"{r['residual_s'] / r['residual_numpy_s']:>6.2f} {r['tangent_s']:>7.4f} "
-              f"{r['tangent_one_chunk_s']:>11.4f} {r['tangent_s'] / r['tangent_one_chunk_s']:>6.2f}")
+              f"{r['tangent_tensor_s']:>11.4f} {r['tangent_s'] / r['tangent_tensor_s']:>6.2f} "
+              f"{r['tangent_one_chunk_s']:>11.4f} {r['tangent_s'] / r['tangent_one_chunk_s']:>6.2f} "
+              f"{r['factor_s']:>7.4f} {iteration(r, r['tangent_s']):>7.2f} {iteration(r, r['tangent_tensor_s']):>7.2f}")
     return 0
 
 
