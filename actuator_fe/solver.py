@@ -75,7 +75,12 @@ class InflationSettings:
         (4-point quadrature) at the Gent limit at dV = 25.1 (t = 1.5 mm), 34.4 (2.9 mm)
         and 32.4 (4 mm). The library build uses the same default.
     initial_increment, min_increment, max_increment : float
-        Normalised volume increments of the continuation.
+        Normalised volume increments of the continuation. Below ``min_increment`` (0.02
+        since the seventh session; 0.002 before) the rescue takes over: halving on to
+        0.002 cost many 4-iteration failures at crease-like spots, and starting the
+        rescue sooner passed spots that had stopped curves (coarse t = 4 mm: Gent stop
+        at dV 22.2 against 17.2; 2.9 mm: 33.2 against 29.6) with 6-15 % fewer Newton
+        iterations on `library` (t = 2.571, 4 mm: same stops; docs/fe-convergence.md).
     growth : float
         Increment factor after a step that took at most ``easy_iterations``.
     cutback : float
@@ -175,7 +180,7 @@ class InflationSettings:
 
     max_volume_change: float = 60.0
     initial_increment: float = 0.05
-    min_increment: float = 2e-3
+    min_increment: float = 0.02
     max_increment: float = 0.5
     growth: float = 1.5
     cutback: float = 0.5
