@@ -92,15 +92,17 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
 
 if numba is not None:
     @numba.njit(cache=True, parallel=True)
-    def _mixed_tangent_numba(F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover - compiled
+    def _mixed_tangent_numba(element_range, F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover
+        # ``element_range(F, ..., e0, e1, Kuu_out, Kup_out)`` fills elements e0:e1
+        # (`_mixed_tangent_range`; the benchmark passes its reference kernel)
         E = grads.shape[2]
         npair = iu.shape[0]
         Kup_out = np.zeros((E, 30, 4))
         Kuu_out = np.zeros((E, npair))
         chunk = 64  # elements per task: scratch arrays are allocated once per chunk
         for c in numba.prange((E + chunk - 1) // chunk):
-            _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
-                                 Kuu_out, Kup_out)
+            element_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
+                          Kuu_out, Kup_out)
         return Kuu_out, Kup_out
 
     # fastmath without nnan/ninf: contraction and reassociation only (the rounding
@@ -202,7 +204,7 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     gradients contracted with rows of F and F^-T (``b_nc = dN_n . F_c``,
     ``h_nc = dN_n . F^-T_c``) or with each other, so a block entry costs three
     multiply-adds per point instead of the two-stage contraction of a 3x3x3x3
-    tensor (0.61x the time of that kernel on the `library` Ecoflex part, same
+    tensor (0.58-0.61x the time of that kernel on the `library` Ecoflex part, same
     results to 5e-16; `make bench-assembly` times both). The numpy path stores the
     tangent: `point_response`.
 
@@ -226,7 +228,8 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     kup : ndarray, shape (E, 30, 4)
     """
     c = np.ascontiguousarray
-    return _mixed_tangent_numba(c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu), c(ju))
+    return _mixed_tangent_numba(_mixed_tangent_range, c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
+                                c(ju))
 
 
 if numba is not None:

@@ -79,7 +79,7 @@ class InflationSettings:
         since the seventh session; 0.002 before) the rescue takes over: halving on to
         0.002 cost many 4-iteration failures at crease-like spots, and starting the
         rescue sooner passed spots that had stopped curves (coarse t = 4 mm: Gent stop
-        at dV 22.2 against 17.2; 2.9 mm: 33.2 against 29.6) with 6-15 % fewer Newton
+        at dV 22.2 against 17.2; 2.9 mm: 33.2 against 29.6) with 11-15 % fewer Newton
         iterations on `library` (t = 2.571, 4 mm: same stops; docs/fe-convergence.md).
     growth : float
         Increment factor after a step that took at most ``easy_iterations``.

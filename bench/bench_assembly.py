@@ -68,9 +68,6 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
     one_chunk = [np.array([0, k.size], dtype=np.int64) for k in pattern._keep]
     closed_form = assembly.mixed_tangent
 
-    def tensor(*a):
-        return tensor_tangent(*(np.ascontiguousarray(x) for x in a))
-
     def config(fused=True, bounds=chunked, kernel=closed_form):
         def setup():
             pb.fused_kernels = fused
@@ -83,7 +80,7 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
             residual_s=(config(), lambda: pb.evaluate(z, v, tangent=False)),
             residual_numpy_s=(config(fused=False), lambda: pb.evaluate(z, v, tangent=False)),
             tangent_s=(config(), lambda: pb.evaluate(z, v, tangent=True)),
-            tangent_tensor_s=(config(kernel=tensor), lambda: pb.evaluate(z, v, tangent=True)),
+            tangent_tensor_s=(config(kernel=tensor_tangent), lambda: pb.evaluate(z, v, tangent=True)),
             tangent_one_chunk_s=(config(bounds=one_chunk), lambda: pb.evaluate(z, v, tangent=True)),
         ), repeat))
     finally:

@@ -1,7 +1,7 @@
 """The fused tangent kernel as it was before the closed-form contraction (sixth
 session): the 3x3x3x3 material tangent formed at every point and contracted with the
 gradients in two stages. Kept as the in-process reference of ``make bench-assembly``
-(same arguments and results as `actuator_fe.kernels.mixed_tangent`, C-ordered arrays).
+(same arguments and results as `actuator_fe.kernels.mixed_tangent`).
 """
 
 from __future__ import annotations
@@ -9,22 +9,14 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from actuator_fe.materials import cofactor_into
-
-_cofactor_into = numba.njit(cache=True, inline="always")(cofactor_into)
+from actuator_fe.kernels import _cofactor_into, _mixed_tangent_numba
 
 
-@numba.njit(cache=True, parallel=True)
 def tensor_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
-    E = grads.shape[2]
-    npair = iu.shape[0]
-    Kup_out = np.zeros((E, 30, 4))
-    Kuu_out = np.zeros((E, npair))
-    chunk = 64  # elements per task: scratch arrays are allocated once per chunk
-    for c in numba.prange((E + chunk - 1) // chunk):
-        _tensor_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
-                              Kuu_out, Kup_out)
-    return Kuu_out, Kup_out
+    """The previous kernel through the package's element-chunk driver."""
+    c = np.ascontiguousarray
+    return _mixed_tangent_numba(_tensor_tangent_range, c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
+                                c(ju))
 
 
 @numba.njit(cache=True)
