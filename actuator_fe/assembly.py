@@ -21,7 +21,7 @@ symmetric mode wants) and the map from element entries to it are computed once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -133,6 +133,20 @@ class Evaluation:
     admissible: bool
     min_J: float
     gent_fraction: float
+    # the point data of a residual-only evaluation (fused kernels), from which
+    # `MixedProblem.with_tangent` forms the matrix without evaluating the state again
+    points: tuple | None = field(default=None, repr=False, compare=False)
+
+
+def facet_functions(values: np.ndarray, n_on: int = 6) -> np.ndarray:
+    """Local indices, shape (n_on, nf), of the element functions that do not vanish on
+    each facet, from their values (nb, nf, nq) at the facet's points."""
+    size = np.abs(values).max(axis=2)  # (nb, nf)
+    on = size > 1e-6 * size.max(axis=0)
+    if not np.all(on.sum(axis=0) == n_on):
+        raise ValueError(f"facet_functions: expected {n_on} functions not vanishing on every facet, "
+                         f"got {sorted(set(on.sum(axis=0).tolist()))}")
+    return np.argsort(~on, axis=0, kind="stable")[:n_on]
 
 
 class MixedProblem:
@@ -209,10 +223,16 @@ class MixedProblem:
         cav = np.asarray(tagged.boundary("cavity"), dtype=np.int64)
         fb = fem.FacetBasis(mesh, fem.ElementTetP2(), facets=cav, intorder=4)
         c = np.ascontiguousarray
-        self.cav_values = c(np.stack([np.asarray(fb.basis[i][0]) for i in range(10)]))
-        self.cav_grads = c(np.stack([fb.basis[i][0].grad for i in range(10)]))
-        self.cav_nodes = c(fb.element_dofs)  # (10, nf)
-        self.cav_udofs = (3 * self.cav_nodes.T[:, :, None] + np.arange(3)).reshape(cav.size, 30)
+        values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
+        grads = np.stack([fb.basis[i][0].grad for i in range(10)])
+        # only the facet's own six P2 functions: the other four of its element vanish on
+        # the facet, and with them their tangential gradients, and cof(F) N needs only
+        # tangential derivatives (Nanson), so they add nothing to V, g or H
+        on = facet_functions(values)  # (6, nf)
+        self.cav_values = c(np.take_along_axis(values, on[:, :, None], axis=0))
+        self.cav_grads = c(np.take_along_axis(grads, on[:, None, :, None], axis=0))
+        self.cav_nodes = c(np.take_along_axis(np.asarray(fb.element_dofs), on, axis=0))  # (6, nf)
+        self.cav_udofs = (3 * self.cav_nodes.T[:, :, None] + np.arange(3)).reshape(cav.size, 18)
         self.cav_X = c(np.asarray(fb.global_coordinates()))
         self.cav_normals = c(fb.normals)
         self.cav_dA = c(fb.dx)
@@ -247,6 +267,7 @@ class MixedProblem:
         iu30, ju30 = np.triu_indices(30)
         iu4, ju4 = np.triu_indices(4)
         self._iu30, self._ju30 = iu30, ju30
+        self.cav_pairs = np.triu_indices(18)
         m = self.full_to_free
         blocks = []
         for part in self.parts:
@@ -255,7 +276,7 @@ class MixedProblem:
             blocks.append((np.repeat(fu, 4, axis=1), np.tile(fp, (1, 30))))
             blocks.append((fp[:, iu4], fp[:, ju4]))
         cu = m[self.cav_udofs]
-        blocks.append((cu[:, iu30], cu[:, ju30]))
+        blocks.append((cu[:, self.cav_pairs[0]], cu[:, self.cav_pairs[1]]))
         blocks.append((cu, np.full_like(cu, m[self.pc_index])))
         self.pattern = SparsityPattern(self.n_free, blocks)
 
@@ -299,7 +320,7 @@ class MixedProblem:
         U = self.nodal_displacement(z)
         pc = z[self.pc_index]
         R = np.zeros(self.n_total)
-        mats = []
+        mats, points = [], []
         min_J, gent_frac, admissible = np.inf, 0.0, True
         fused = HAVE_NUMBA and self.fused_kernels
         for part in self.parts:
@@ -334,8 +355,9 @@ class MixedProblem:
             R += np.bincount(part.udofs.ravel(), weights=ru.ravel(), minlength=self.n_total)
             R += np.bincount(part.pdofs.ravel(), weights=rp.ravel(), minlength=self.n_total)
             if fused and tangent:
-                kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
-                mats += [kuu, kup.reshape(-1, 30 * 4), part.kpp_upper]
+                mats += self._material_blocks(part, F, p, d1, d2)
+            elif fused:
+                points.append((F, p, d1, d2))
             elif tangent:
                 kuu = stiffness_uu(resp.tangent * part.dx, part.grads)
                 kup = np.einsum("cJeq,nJeq,aeq->enca", resp.cof * part.dx, part.grads, part.pvalues,
@@ -346,15 +368,40 @@ class MixedProblem:
         Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
         cav = (self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin)
         if fused:  # the load stiffness's upper entries times -p_c straight from the kernel
-            V, g, Hu = cavity_terms(*cav, order=2 if tangent else 1, pairs=(self._iu30, self._ju30), scale=-pc)
+            V, g, Hu = cavity_terms(*cav, order=2 if tangent else 1, pairs=self.cav_pairs, scale=-pc)
         else:
             V, g, H = cavity_volume_terms(*cav, order=2 if tangent else 1)
-            Hu = -pc * H.reshape(-1, 30, 30)[:, self._iu30, self._ju30] if tangent else None
-        g = g.reshape(-1, 30)
+            Hu = -pc * H.reshape(-1, 18, 18)[:, self.cav_pairs[0], self.cav_pairs[1]] if tangent else None
+        g = g.reshape(-1, 18)
         R -= pc * np.bincount(self.cav_udofs.ravel(), weights=g.ravel(), minlength=self.n_total)
         R[self.pc_index] = -(V - target_volume)
         matrix = None
         if tangent:
             mats += [Hu, -g]
             matrix = self.pattern.assemble(mats)
-        return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac)
+        return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac,
+                          points=(points, Uf, pc) if fused and not tangent else None)
+
+    def _material_blocks(self, part: _Part, F, p, d1, d2) -> list:
+        kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
+        return [kuu, kup.reshape(-1, 30 * 4), part.kpp_upper]
+
+    def with_tangent(self, ev: Evaluation, z: np.ndarray, target_volume: float) -> Evaluation:
+        """``ev`` (an admissible evaluation at state ``z``) with its matrix.
+
+        From a residual-only evaluation with the compiled kernels, the matrix is formed
+        from the point data that evaluation kept (F, p and the energy derivatives at
+        every quadrature point): the same matrix as ``evaluate(z, target_volume)``'s,
+        without the state's kinematics and residual again."""
+        if ev.matrix is not None:
+            return ev
+        if ev.points is None:
+            return self.evaluate(z, target_volume, tangent=True)
+        points, Uf, pc = ev.points
+        mats = []
+        for part, (F, p, d1, d2) in zip(self.parts, points):
+            mats += self._material_blocks(part, F, p, d1, d2)
+        cav = (self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin)
+        _, g, Hu = cavity_terms(*cav, order=2, pairs=self.cav_pairs, scale=-pc)
+        mats += [Hu, -g.reshape(-1, 18)]
+        return replace(ev, matrix=self.pattern.assemble(mats), points=None)

@@ -37,33 +37,35 @@ if numba is not None:
 
 def _stiffness_uu_numpy(Aw, grads):
     T = np.einsum("cJdLeq,mLeq->cJdmeq", Aw, grads)
-    return np.einsum("cJdmeq,nJeq->encmd", T, grads).reshape(grads.shape[2], 30, 30)
+    nb = grads.shape[0]
+    return np.einsum("cJdmeq,nJeq->encmd", T, grads).reshape(grads.shape[2], 3 * nb, 3 * nb)
 
 
 if numba is not None:
     @numba.njit(cache=True, fastmath=False)
     def _stiffness_uu_numba(Aw, grads):  # pragma: no cover - compiled
+        nb = grads.shape[0]
         E = grads.shape[2]
         Q = grads.shape[3]
-        K = np.zeros((E, 30, 30))
-        T = np.empty((3, 3, 3, 10))
+        K = np.zeros((E, 3 * nb, 3 * nb))
+        T = np.empty((3, 3, 3, nb))
         for e in range(E):
             for q in range(Q):
                 for c in range(3):
                     for J in range(3):
                         for d in range(3):
-                            for m in range(10):
+                            for m in range(nb):
                                 s = 0.0
                                 for L in range(3):
                                     s += Aw[c, J, d, L, e, q] * grads[m, L, e, q]
                                 T[c, J, d, m] = s
-                for n in range(10):
+                for n in range(nb):
                     g0 = grads[n, 0, e, q]
                     g1 = grads[n, 1, e, q]
                     g2 = grads[n, 2, e, q]
                     for c in range(3):
                         row = 3 * n + c
-                        for m in range(10):
+                        for m in range(nb):
                             for d in range(3):
                                 K[e, row, 3 * m + d] += (g0 * T[c, 0, d, m] + g1 * T[c, 1, d, m]
                                                          + g2 * T[c, 2, d, m])
@@ -77,12 +79,12 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
     ----------
     Aw : ndarray, shape (3, 3, 3, 3, E, Q)
         Material tangent ``dP_iJ/dF_kL`` times the quadrature weights [Pa m^3].
-    grads : ndarray, shape (10, 3, E, Q)
-        Scalar P2 shape-function gradients [1/m].
+    grads : ndarray, shape (nb, 3, E, Q)
+        Scalar shape-function gradients [1/m] (nb = 10 for the P2 tetrahedron).
 
     Returns
     -------
-    ndarray, shape (E, 30, 30)
+    ndarray, shape (E, 3 nb, 3 nb)
         Local dof ``3 n + c`` (node n, component c) [N/m].
     """
     if numba is None:

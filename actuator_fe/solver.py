@@ -394,13 +394,24 @@ class _Newton:
     def evaluate(self, z, vt, tangent=True):
         t0 = time.perf_counter()
         ev = self.pb.evaluate(z, vt, tangent=tangent)
-        dt = time.perf_counter() - t0
+        self._count(time.perf_counter() - t0, tangent)
+        return ev
+
+    def with_tangent(self, ev, z, vt):
+        """``ev`` at ``z`` with its matrix (from the point data it kept, when it did)."""
+        if ev.matrix is not None:
+            return ev
+        t0 = time.perf_counter()
+        ev = self.pb.with_tangent(ev, z, vt)
+        self._count(time.perf_counter() - t0, True)
+        return ev
+
+    def _count(self, dt, tangent):
         self.assembly_time_s += dt
         self.n_assembly += 1
         if tangent:
             self.tangent_time_s += dt
             self.n_tangent += 1
-        return ev
 
     def norm(self, ev, v0) -> float:
         r = ev.residual
@@ -450,7 +461,7 @@ class _Newton:
         for it in range(1, max_its + 1):
             fresh = False
             if refresh:
-                evk = ev if ev.matrix is not None else self.evaluate(z, vt, tangent=True)
+                evk = self.with_tangent(ev, z, vt)
                 try:
                     self.solver.factor(evk.matrix)
                 except Exception as exc:  # PARDISO errors, singular factors

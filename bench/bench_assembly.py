@@ -6,12 +6,17 @@ against references run in the same process, so the printed ratios hold on a nois
 machine: the numpy residual path (``fused_kernels = False`` for the residual), the
 tangent with the previous fused kernel (the 3x3x3x3 tangent formed at every point,
 `bench/tangent_reference.py`) in place of the closed-form contraction, and the same
-scatter in one sequential chunk. Each timing is the best of ``--repeat`` rounds, the
-candidates interleaved. The last columns estimate the ratio of ``make bench-fe``, (time
-per full Newton iteration) / (one factorisation), as (tangent + residual + factorisation
-+ solve) / factorisation at this state, with either tangent kernel (a full Newton
-iteration evaluates one tangent and, for the line search, at least one residual). Not
-a test: it measures.
+scatter in one sequential chunk. ``K_kept`` is the tangent as the Newton iteration
+forms it, from the point data that the line search's residual evaluation kept
+(`MixedProblem.with_tangent`), against ``K``, a whole evaluation of the state again;
+``cav6``/``cav10`` are the cavity's load-stiffness kernel on each facet's own six
+functions (the package's) and on all ten of its element's (the reference). Each timing
+is the best of ``--repeat`` rounds, the candidates interleaved. The last columns
+estimate the ratio of ``make bench-fe``, (time per full Newton iteration) / (one
+factorisation), as (tangent + residual + factorisation + solve) / factorisation at this
+state (a full Newton iteration forms one tangent and evaluates at least one residual),
+with the tangent from the kept point data, re-evaluated, and re-evaluated with the
+reference kernel. Not a test: it measures.
 
     python bench/bench_assembly.py [--presets coarse library] [--repeat 5]
 """
@@ -75,11 +80,35 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
             assembly.mixed_tangent = kernel
         return setup
 
+    kept = {}
+
+    def keep_residual():  # a line-search evaluation, whose point data the tangent reuses
+        config()()
+        kept["ev"] = pb.evaluate(z, v, tangent=False)
+
+    # the cavity terms with all ten functions of each facet's element (the reference)
+    # against the facet's own six (the package's)
+    import skfem as fem
+
+    from actuator_fe.kernels import cavity_terms
+    fb = fem.FacetBasis(pb.mesh, fem.ElementTetP2(), facets=np.asarray(tagged.boundary("cavity")),
+                        intorder=4)
+    nodes10 = np.asarray(fb.element_dofs)
+    U = pb.nodal_displacement(z)
+    common = (pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
+    cav10 = (np.ascontiguousarray(np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])),
+             np.ascontiguousarray(np.stack([fb.basis[i][0].grad for i in range(10)])),
+             np.ascontiguousarray(np.transpose(U[nodes10], (0, 2, 1)))) + common
+    cav6 = (pb.cav_values, pb.cav_grads, np.ascontiguousarray(np.transpose(U[pb.cav_nodes], (0, 2, 1)))) + common
+    pairs10, pairs6 = np.triu_indices(30), pb.cav_pairs
     try:
         out.update(_best(dict(
             residual_s=(config(), lambda: pb.evaluate(z, v, tangent=False)),
             residual_numpy_s=(config(fused=False), lambda: pb.evaluate(z, v, tangent=False)),
             tangent_s=(config(), lambda: pb.evaluate(z, v, tangent=True)),
+            completion_s=(keep_residual, lambda: pb.with_tangent(kept["ev"], z, v)),
+            cavity6_s=(config(), lambda: cavity_terms(*cav6, order=2, pairs=pairs6, scale=-1e3)),
+            cavity10_s=(config(), lambda: cavity_terms(*cav10, order=2, pairs=pairs10, scale=-1e3)),
             tangent_tensor_s=(config(kernel=tensor_tangent), lambda: pb.evaluate(z, v, tangent=True)),
             tangent_one_chunk_s=(config(bounds=one_chunk), lambda: pb.evaluate(z, v, tangent=True)),
         ), repeat))
@@ -110,15 +139,19 @@ def main(argv=None) -> int:
           f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}; best of {args.repeat}; "
           f"quadrature order: the solver's default")
     print(f"{'preset':>8} {'dofs':>7} {'nnz':>8} {'R[s]':>7} {'R_numpy[s]':>10} {'ratio':>6} "
-          f"{'K[s]':>7} {'K_tensor[s]':>11} {'ratio':>6} {'K_1chunk[s]':>11} {'ratio':>6} {'fact[s]':>7} "
-          f"{'it/fact':>7} {'tensor':>7}")
+          f"{'K[s]':>7} {'K_kept[s]':>9} {'ratio':>6} {'K_tensor[s]':>11} {'ratio':>6} {'K_1chunk[s]':>11} "
+          f"{'ratio':>6} {'cav6[s]':>7} {'cav10[s]':>8} {'ratio':>6} {'fact[s]':>7} "
+          f"{'it/fact':>7} {'re-eval':>7} {'tensor':>7}")
     for preset in args.presets:
         r = measure(preset, args.thickness, args.repeat)
         print(f"{preset:>8} {r['dofs']:>7d} {r['nnz']:>8d} {r['residual_s']:>7.4f} {r['residual_numpy_s']:>10.4f} "
               f"{r['residual_s'] / r['residual_numpy_s']:>6.2f} {r['tangent_s']:>7.4f} "
+              f"{r['completion_s']:>9.4f} {r['completion_s'] / r['tangent_s']:>6.2f} "
               f"{r['tangent_tensor_s']:>11.4f} {r['tangent_s'] / r['tangent_tensor_s']:>6.2f} "
               f"{r['tangent_one_chunk_s']:>11.4f} {r['tangent_s'] / r['tangent_one_chunk_s']:>6.2f} "
-              f"{r['factor_s']:>7.4f} {iteration(r, r['tangent_s']):>7.2f} {iteration(r, r['tangent_tensor_s']):>7.2f}")
+              f"{r['cavity6_s']:>7.4f} {r['cavity10_s']:>8.4f} {r['cavity6_s'] / r['cavity10_s']:>6.2f} "
+              f"{r['factor_s']:>7.4f} {iteration(r, r['completion_s']):>7.2f} {iteration(r, r['tangent_s']):>7.2f} "
+              f"{iteration(r, r['tangent_tensor_s']):>7.2f}")
     return 0
 
 

@@ -126,8 +126,58 @@ def test_cavity_kernel_returns_the_scaled_upper_entries_on_request():
     Uf = np.transpose(U[pb.cav_nodes], (0, 2, 1))
     args = (pb.cav_values, pb.cav_grads, Uf, pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
     V, g, H = cavity_terms(*args, order=2)
-    iu, ju = np.triu_indices(30)
+    nd = 3 * pb.cav_nodes.shape[0]
+    iu, ju = np.triu_indices(nd)
     V2, g2, Hu = cavity_terms(*args, order=2, pairs=(iu, ju), scale=-2.5)
     assert V2 == V and np.array_equal(g2, g)
-    assert np.array_equal(Hu, -2.5 * H.reshape(-1, 30, 30)[:, iu, ju])
+    assert np.array_equal(Hu, -2.5 * H.reshape(-1, nd, nd)[:, iu, ju])
     assert np.abs(H).max() > 0
+
+
+def test_cavity_terms_need_only_the_facets_own_six_functions():
+    # the four functions of a facet's element that vanish on the facet contribute
+    # nothing to V, g and H (Nanson: cof(F) N takes only tangential derivatives)
+    import skfem as fem
+    from actuator_fe.cavity import cavity_volume_terms
+
+    pb = _problem()
+    z = _random_state(pb, seed=7)
+    U = pb.nodal_displacement(z)
+    fb = fem.FacetBasis(pb.mesh, fem.ElementTetP2(), facets=np.asarray(pb.tagged.boundary("cavity")), intorder=4)
+    values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
+    grads = np.stack([fb.basis[i][0].grad for i in range(10)])
+    nodes10 = np.asarray(fb.element_dofs)
+    common = (pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
+
+    def global_terms(vals, grd, nodes):
+        V, g, H = cavity_volume_terms(vals, grd, np.transpose(U[nodes], (0, 2, 1)), *common, order=2)
+        dofs = (3 * nodes.T[:, :, None] + np.arange(3)).reshape(nodes.shape[1], -1)
+        gg = np.bincount(dofs.ravel(), weights=g.ravel(), minlength=pb.n_u)
+        nd = dofs.shape[1]
+        HH = np.zeros((pb.n_u, pb.n_u))
+        np.add.at(HH, (np.repeat(dofs, nd, axis=1).ravel(), np.tile(dofs, (1, nd)).ravel()), H.ravel())
+        return V, gg, HH
+
+    V10, g10, H10 = global_terms(values, grads, nodes10)
+    V6, g6, H6 = global_terms(pb.cav_values, pb.cav_grads, pb.cav_nodes)
+    assert pb.cav_nodes.shape[0] == 6
+    assert abs(V6 - V10) <= 1e-14 * abs(V10)
+    assert np.abs(g6 - g10).max() <= 1e-13 * np.abs(g10).max()
+    assert np.abs(H6 - H10).max() <= 1e-13 * np.abs(H10).max()
+    assert np.abs(H10).max() > 0
+
+
+def test_tangent_from_a_residual_evaluations_point_data_is_the_same_matrix():
+    from actuator_fe.kernels import HAVE_NUMBA
+
+    pb = _problem()
+    z = _random_state(pb, seed=8)
+    full = pb.evaluate(z, 0.4, tangent=True)
+    res = pb.evaluate(z, 0.4, tangent=False)
+    assert res.matrix is None and (res.points is not None) == HAVE_NUMBA
+    completed = pb.with_tangent(res, z, 0.4)
+    assert completed.points is None
+    assert np.array_equal(completed.residual, full.residual)
+    assert np.array_equal(completed.matrix.indices, full.matrix.indices)
+    assert np.array_equal(completed.matrix.data, full.matrix.data)
+    assert pb.with_tangent(full, z, 0.4) is full
