@@ -93,19 +93,6 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
 
 
 if numba is not None:
-    @numba.njit(cache=True, parallel=True)
-    def _mixed_tangent_numba(element_range, F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover
-        # ``element_range(F, ..., e0, e1, Kuu_out, Kup_out)`` fills elements e0:e1
-        # (`_mixed_tangent_range`; the benchmark passes its reference kernel)
-        E = grads.shape[2]
-        npair = iu.shape[0]
-        Kup_out = np.zeros((E, 30, 4))
-        Kuu_out = np.zeros((E, npair))
-        chunk = 64  # elements per task: scratch arrays are allocated once per chunk
-        for c in numba.prange((E + chunk - 1) // chunk):
-            element_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
-                          Kuu_out, Kup_out)
-        return Kuu_out, Kup_out
 
     # fastmath without nnan/ninf: contraction and reassociation only (the rounding
     # differs from the plain loops by a few ulp; the results stay deterministic)
@@ -196,6 +183,21 @@ if numba is not None:
                 for bb in range(4):
                     Kup_out[e, i, bb] = Kup[i, bb]
 
+    # the kernel is a global here, not an argument: numba cannot cache a function that
+    # takes another compiled function as an argument (it then recompiled this driver in
+    # every process: 2.1-2.5 s at the first tangent)
+    @numba.njit(cache=True, parallel=True)
+    def _mixed_tangent_numba(F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover
+        E = grads.shape[2]
+        npair = iu.shape[0]
+        Kup_out = np.zeros((E, 30, 4))
+        Kuu_out = np.zeros((E, npair))
+        chunk = 64  # elements per task: scratch arrays are allocated once per chunk
+        for c in numba.prange((E + chunk - 1) // chunk):
+            _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
+                                 Kuu_out, Kup_out)
+        return Kuu_out, Kup_out
+
 
 def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     """Fused material tangent and element blocks of the mixed formulation.
@@ -230,7 +232,7 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     kup : ndarray, shape (E, 30, 4)
     """
     c = np.ascontiguousarray
-    return _mixed_tangent_numba(_mixed_tangent_range, c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
+    return _mixed_tangent_numba(c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
                                 c(ju))
 
 

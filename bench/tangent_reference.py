@@ -9,14 +9,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from actuator_fe.kernels import _cofactor_into, _mixed_tangent_numba
+from actuator_fe.kernels import _cofactor_into
 
 
 def tensor_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
-    """The previous kernel through the package's element-chunk driver."""
+    """The previous kernel through the same element-chunk driver as the package's."""
     c = np.ascontiguousarray
-    return _mixed_tangent_numba(_tensor_tangent_range, c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
-                                c(ju))
+    return _driver(c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu), c(ju))
 
 
 @numba.njit(cache=True)
@@ -81,3 +80,18 @@ def _tensor_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, e0, e1, Kuu_o
                         Kup_out[e, row, b] += s * pvalues[b, e, q]
         for k in range(npair):
             Kuu_out[e, k] = K[iu[k], ju[k]]  # row node <= column node: computed
+
+
+# the package's driver (`actuator_fe.kernels._mixed_tangent_numba`) with this kernel: a
+# copy, because numba caches a driver only when its kernel is a global, not an argument
+@numba.njit(cache=True, parallel=True)
+def _driver(F, p, d1, d2, w, grads, pvalues, iu, ju):
+    E = grads.shape[2]
+    npair = iu.shape[0]
+    Kup_out = np.zeros((E, 30, 4))
+    Kuu_out = np.zeros((E, npair))
+    chunk = 64
+    for c in numba.prange((E + chunk - 1) // chunk):
+        _tensor_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
+                              Kuu_out, Kup_out)
+    return Kuu_out, Kup_out
