@@ -24,6 +24,8 @@ def main(argv=None) -> int:
     ap.add_argument("settings", nargs="*", help="InflationSettings overrides, name=value")
     ap.add_argument("--threads", type=int, default=int(os.environ.get("NT", "1")))
     ap.add_argument("--attempts", action="store_true", help="print every attempt")
+    ap.add_argument("--histories", action="store_true",
+                    help="with --attempts: also each rescue attempt's scaled residual history")
     args = ap.parse_args(argv)
     overrides = {}
     for item in args.settings:
@@ -45,7 +47,7 @@ def main(argv=None) -> int:
     def logged_run(self, z, vt, v0, settings=None):
         t0 = time.perf_counter()
         out = plain_run(self, z, vt, v0, settings)
-        log.append((out[0], out[3], vt, time.perf_counter() - t0, out[5], settings is not None))
+        log.append((out[0], out[3], vt, time.perf_counter() - t0, out[5], settings is not None, list(out[4])))
         return out
 
     S._Newton.run = logged_run  # measurement only: the solver is not changed
@@ -72,10 +74,12 @@ def main(argv=None) -> int:
               f"K {r.curvature_per_m[i] / KAPPA_REF_PER_M:6.3f}  (I1bar-3)/Jm {r.gent_fraction[i]:.3f}")
     if args.attempts:
         v_ref = r.cavity_volume_m3[0]
-        for conv, its, vt, sec, msg, resc in log:
+        for conv, its, vt, sec, msg, resc, hist in log:
             dv_t = (vt * r.volume_factor - v_ref) / V0_M3
             print(f"  {'ok  ' if conv else 'FAIL'} {'rescue' if resc else '      '} dV {dv_t:8.4f} "
                   f"{its:3d} its {sec:5.2f} s {msg}")
+            if resc and args.histories:
+                print("      residuals " + " ".join(f"{x:.1e}" for x in hist))
     return 0
 
 
