@@ -7,7 +7,9 @@ outward normal) points into the cavity. The origin ``x0`` lies on every symmetry
 that cuts the cavity, so the open part of a symmetric model's wall adds nothing.
 
 The variations are exact derivatives of this discrete ``V`` with respect to the nodal
-displacements of the facets' elements (the facet basis carries full 3-D gradients):
+displacements of the functions given (full 3-D gradients at the facet points; the
+assembly passes each facet's own six P2 functions, since the other four of its element
+vanish on the facet with their tangential gradients and so add nothing):
 
 ``g = dV/du``: the follower-load vector (pressure times g is the pressure's work).
 ``H = d2V/du2``: the load stiffness, symmetric.
@@ -38,7 +40,7 @@ def cavity_volume_terms(values, grads, nodal_u, X, normals, dA, origin, order: i
     Parameters
     ----------
     values : ndarray, shape (nb, nf, nq)
-        Scalar shape-function values of the facets' elements at the facet points.
+        Scalar shape-function values at the facet points (nb functions per facet).
     grads : ndarray, shape (nb, 3, nf, nq)
         Their reference gradients [1/m].
     nodal_u : ndarray, shape (nb, 3, nf)
