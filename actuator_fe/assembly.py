@@ -133,9 +133,23 @@ class Evaluation:
     admissible: bool
     min_J: float
     gent_fraction: float
-    # the point data of a residual-only evaluation (fused kernels), from which
+    # per material part, (F, p, d1, d2) at the quadrature points of a residual-only
+    # evaluation (compiled kernels), from which
     # `MixedProblem.with_tangent` forms the matrix without evaluating the state again
     points: tuple | None = field(default=None, repr=False, compare=False)
+
+
+def element_functions_on_facets(mesh, facets: np.ndarray, intorder: int = 4):
+    """The ten P2 functions of each facet's element at the facet's points.
+
+    Returns the scikit-fem `FacetBasis`, the values (10, nf, nq), the reference
+    gradients (10, 3, nf, nq) [1/m] and the P2 nodes (10, nf)."""
+    import skfem as fem
+
+    fb = fem.FacetBasis(mesh, fem.ElementTetP2(), facets=facets, intorder=intorder)
+    values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
+    grads = np.stack([fb.basis[i][0].grad for i in range(10)])
+    return fb, values, grads, np.asarray(fb.element_dofs)
 
 
 def facet_functions(values: np.ndarray, n_on: int = 6) -> np.ndarray:
@@ -221,18 +235,16 @@ class MixedProblem:
 
         # cavity wall
         cav = np.asarray(tagged.boundary("cavity"), dtype=np.int64)
-        fb = fem.FacetBasis(mesh, fem.ElementTetP2(), facets=cav, intorder=4)
+        fb, values, grads, nodes10 = element_functions_on_facets(mesh, cav)
         c = np.ascontiguousarray
-        values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
-        grads = np.stack([fb.basis[i][0].grad for i in range(10)])
         # only the facet's own six P2 functions: the other four of its element vanish on
         # the facet, and with them their tangential gradients, and cof(F) N needs only
         # tangential derivatives (Nanson), so they add nothing to V, g or H
         on = facet_functions(values)  # (6, nf)
         self.cav_values = c(np.take_along_axis(values, on[:, :, None], axis=0))
         self.cav_grads = c(np.take_along_axis(grads, on[:, None, :, None], axis=0))
-        self.cav_nodes = c(np.take_along_axis(np.asarray(fb.element_dofs), on, axis=0))  # (6, nf)
-        self.cav_udofs = (3 * self.cav_nodes.T[:, :, None] + np.arange(3)).reshape(cav.size, 18)
+        self.cav_nodes = c(np.take_along_axis(nodes10, on, axis=0))  # (6, nf)
+        self.cav_udofs = (3 * self.cav_nodes.T[:, :, None] + np.arange(3)).reshape(cav.size, -1)  # (nf, 18)
         self.cav_X = c(np.asarray(fb.global_coordinates()))
         self.cav_normals = c(fb.normals)
         self.cav_dA = c(fb.dx)
@@ -267,7 +279,7 @@ class MixedProblem:
         iu30, ju30 = np.triu_indices(30)
         iu4, ju4 = np.triu_indices(4)
         self._iu30, self._ju30 = iu30, ju30
-        self.cav_pairs = np.triu_indices(18)
+        self.cav_pairs = np.triu_indices(self.cav_udofs.shape[1])
         m = self.full_to_free
         blocks = []
         for part in self.parts:
@@ -297,12 +309,14 @@ class MixedProblem:
             F[i, i] += 1.0
         return F
 
+    def _cavity_args(self, U: np.ndarray) -> tuple:
+        """The arguments of the cavity kernels at nodal displacements ``U``."""
+        Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
+        return self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin
+
     def cavity_volume(self, z: np.ndarray) -> float:
         """Cavity volume of the modelled part [m^3] at state ``z``."""
-        U = self.nodal_displacement(z)
-        Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
-        return cavity_volume_terms(self.cav_values, self.cav_grads, Uf, self.cav_X,
-                                   self.cav_normals, self.cav_dA, self.origin, order=0)[0]
+        return cavity_volume_terms(*self._cavity_args(self.nodal_displacement(z)), order=0)[0]
 
     # --------------------------------------------------------------- evaluation
     def evaluate(self, z: np.ndarray, target_volume: float, tangent: bool = True) -> Evaluation:
@@ -365,14 +379,14 @@ class MixedProblem:
                 mats += [kuu[:, self._iu30, self._ju30], kup, part.kpp_upper]
         if not admissible:
             return Evaluation(None, None, np.nan, False, min_J, gent_frac)
-        Uf = np.transpose(U[self.cav_nodes], (0, 2, 1))
-        cav = (self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin)
+        cav = self._cavity_args(U)
         if fused:  # the load stiffness's upper entries times -p_c straight from the kernel
             V, g, Hu = cavity_terms(*cav, order=2 if tangent else 1, pairs=self.cav_pairs, scale=-pc)
         else:
             V, g, H = cavity_volume_terms(*cav, order=2 if tangent else 1)
-            Hu = -pc * H.reshape(-1, 18, 18)[:, self.cav_pairs[0], self.cav_pairs[1]] if tangent else None
-        g = g.reshape(-1, 18)
+            nd = self.cav_udofs.shape[1]
+            Hu = -pc * H.reshape(-1, nd, nd)[:, self.cav_pairs[0], self.cav_pairs[1]] if tangent else None
+        g = g.reshape(self.cav_udofs.shape)
         R -= pc * np.bincount(self.cav_udofs.ravel(), weights=g.ravel(), minlength=self.n_total)
         R[self.pc_index] = -(V - target_volume)
         matrix = None
@@ -380,7 +394,7 @@ class MixedProblem:
             mats += [Hu, -g]
             matrix = self.pattern.assemble(mats)
         return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac,
-                          points=(points, Uf, pc) if fused and not tangent else None)
+                          points=points if fused and not tangent else None)
 
     def _material_blocks(self, part: _Part, F, p, d1, d2) -> list:
         kuu, kup = mixed_tangent(F, p, d1, d2, part.dx, part.grads, part.pvalues, self._iu30, self._ju30)
@@ -397,11 +411,10 @@ class MixedProblem:
             return ev
         if ev.points is None:
             return self.evaluate(z, target_volume, tangent=True)
-        points, Uf, pc = ev.points
         mats = []
-        for part, (F, p, d1, d2) in zip(self.parts, points):
+        for part, (F, p, d1, d2) in zip(self.parts, ev.points):
             mats += self._material_blocks(part, F, p, d1, d2)
-        cav = (self.cav_values, self.cav_grads, Uf, self.cav_X, self.cav_normals, self.cav_dA, self.origin)
-        _, g, Hu = cavity_terms(*cav, order=2, pairs=self.cav_pairs, scale=-pc)
-        mats += [Hu, -g.reshape(-1, 18)]
+        cav = self._cavity_args(self.nodal_displacement(z))
+        _, g, Hu = cavity_terms(*cav, order=2, pairs=self.cav_pairs, scale=-z[self.pc_index])
+        mats += [Hu, -g.reshape(self.cav_udofs.shape)]
         return replace(ev, matrix=self.pattern.assemble(mats), points=None)

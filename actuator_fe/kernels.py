@@ -93,7 +93,6 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
 
 
 if numba is not None:
-
     # fastmath without nnan/ninf: contraction and reassociation only (the rounding
     # differs from the plain loops by a few ulp; the results stay deterministic)
     @numba.njit(cache=True, fastmath={"contract", "reassoc", "arcp", "nsz"})
@@ -232,8 +231,7 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     kup : ndarray, shape (E, 30, 4)
     """
     c = np.ascontiguousarray
-    return _mixed_tangent_numba(c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu),
-                                c(ju))
+    return _mixed_tangent_numba(c(F), c(p), c(d1), c(d2), c(w), c(grads), c(pvalues), c(iu), c(ju))
 
 
 if numba is not None:

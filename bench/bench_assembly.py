@@ -88,18 +88,12 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
 
     # the cavity terms with all ten functions of each facet's element (the reference)
     # against the facet's own six (the package's)
-    import skfem as fem
-
+    from actuator_fe.assembly import element_functions_on_facets
     from actuator_fe.kernels import cavity_terms
-    fb = fem.FacetBasis(pb.mesh, fem.ElementTetP2(), facets=np.asarray(tagged.boundary("cavity")),
-                        intorder=4)
-    nodes10 = np.asarray(fb.element_dofs)
+    _, values10, grads10, nodes10 = element_functions_on_facets(pb.mesh, np.asarray(tagged.boundary("cavity")))
     U = pb.nodal_displacement(z)
-    common = (pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
-    cav10 = (np.ascontiguousarray(np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])),
-             np.ascontiguousarray(np.stack([fb.basis[i][0].grad for i in range(10)])),
-             np.ascontiguousarray(np.transpose(U[nodes10], (0, 2, 1)))) + common
-    cav6 = (pb.cav_values, pb.cav_grads, np.ascontiguousarray(np.transpose(U[pb.cav_nodes], (0, 2, 1)))) + common
+    cav6 = pb._cavity_args(U)
+    cav10 = (values10, grads10, np.transpose(U[nodes10], (0, 2, 1))) + cav6[3:]
     pairs10, pairs6 = np.triu_indices(30), pb.cav_pairs
     try:
         out.update(_best(dict(

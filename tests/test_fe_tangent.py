@@ -137,16 +137,13 @@ def test_cavity_kernel_returns_the_scaled_upper_entries_on_request():
 def test_cavity_terms_need_only_the_facets_own_six_functions():
     # the four functions of a facet's element that vanish on the facet contribute
     # nothing to V, g and H (Nanson: cof(F) N takes only tangential derivatives)
-    import skfem as fem
+    from actuator_fe.assembly import element_functions_on_facets
     from actuator_fe.cavity import cavity_volume_terms
 
     pb = _problem()
     z = _random_state(pb, seed=7)
     U = pb.nodal_displacement(z)
-    fb = fem.FacetBasis(pb.mesh, fem.ElementTetP2(), facets=np.asarray(pb.tagged.boundary("cavity")), intorder=4)
-    values = np.stack([np.asarray(fb.basis[i][0]) for i in range(10)])
-    grads = np.stack([fb.basis[i][0].grad for i in range(10)])
-    nodes10 = np.asarray(fb.element_dofs)
+    _, values, grads, nodes10 = element_functions_on_facets(pb.mesh, np.asarray(pb.tagged.boundary("cavity")))
     common = (pb.cav_X, pb.cav_normals, pb.cav_dA, pb.origin)
 
     def global_terms(vals, grd, nodes):
