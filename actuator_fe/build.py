@@ -34,6 +34,7 @@ import numpy as np
 from .constants import THICKNESS_MAX_M, THICKNESS_MIN_M
 from .library import DEFAULT_GRID_POINTS, RawCurve, write_library
 from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, write_part
+from .schedule import expected_makespan, expected_task_times, longest_first, refinement_order
 
 #: The paper's library had 22 thicknesses evenly spaced in [1.5, 4.0] mm.
 PAPER_COUNT = 22
@@ -58,26 +59,6 @@ def default_thicknesses(count: int = DEFAULT_COUNT) -> np.ndarray:
     if int(count) != count or count < 2:
         raise BuildError(f"count must be an integer >= 2 (got {count!r})")
     return np.linspace(THICKNESS_MIN_M, THICKNESS_MAX_M, int(count))
-
-
-def refinement_order(n: int) -> list[int]:
-    """Indices 0..n-1 ordered coarse to fine: both ends, then recursively the middle of
-    every gap, widest gaps first.
-
-    Tasks are started in this order, so a build stopped early has finished an evenly
-    spread subset of the thicknesses (rerun it with that subset to get a library).
-    """
-    if n <= 0:
-        return []
-    order = [0] + ([n - 1] if n > 1 else [])
-    gaps = [(0, n - 1)] if n > 2 else []
-    while gaps:
-        gaps.sort(key=lambda g: (-(g[1] - g[0]), g[0]))
-        lo, hi = gaps.pop(0)
-        mid = (lo + hi) // 2
-        order.append(mid)
-        gaps += [g for g in ((lo, mid), (mid, hi)) if g[1] - g[0] > 1]
-    return order
 
 
 def check_thicknesses(thicknesses_m: Sequence[float]) -> tuple[float, ...]:
@@ -173,6 +154,11 @@ class BuildPlan:
         Nodes of the library's regular dV grid.
     options : dict
         Non-fingerprinted run options handed to every task.
+    expected_s : tuple of float, optional
+        Expected wall time of each thickness's task [s] (same order as
+        ``thicknesses_m``); the tasks then start longest first (`tasks`).
+    expected_from : str
+        Where ``expected_s`` came from (for the build's log).
     """
 
     thicknesses_m: tuple[float, ...]
@@ -183,9 +169,16 @@ class BuildPlan:
     provenance: dict[str, Any] = field(default_factory=dict)
     n_grid: int = DEFAULT_GRID_POINTS
     options: dict[str, Any] = field(default_factory=dict)
+    expected_s: tuple[float, ...] | None = None
+    expected_from: str = ""
 
     def __post_init__(self):
         object.__setattr__(self, "thicknesses_m", check_thicknesses(self.thicknesses_m))
+        if self.expected_s is not None:
+            e = tuple(float(x) for x in self.expected_s)
+            if len(e) != len(self.thicknesses_m) or not all(np.isfinite(e)):
+                raise BuildError("expected_s must give one finite time per thickness")
+            object.__setattr__(self, "expected_s", e)
         object.__setattr__(self, "out", Path(self.out))
         object.__setattr__(self, "parts_dir", Path(self.parts_dir))
         if int(self.n_grid) != self.n_grid or self.n_grid < 3:
@@ -195,11 +188,31 @@ class BuildPlan:
     def key(self) -> str:
         return fingerprint(self.config)
 
+    def start_order(self) -> list[int]:
+        """Indices into ``thicknesses_m`` in the order the tasks start: longest expected
+        first when ``expected_s`` is known, else `refinement_order` (coarse to fine)."""
+        if self.expected_s is not None:
+            return longest_first(self.expected_s)
+        return refinement_order(len(self.thicknesses_m))
+
     def tasks(self, threads: int = 0) -> list[ThicknessTask]:
-        """The tasks, in `refinement_order` (coarse to fine in thickness)."""
+        """The tasks, in `start_order`."""
         t = self.thicknesses_m
         return [ThicknessTask(thickness_m=t[i], key=self.key, config=self.config, threads=threads,
-                              options=dict(self.options)) for i in refinement_order(len(t))]
+                              options=dict(self.options)) for i in self.start_order()]
+
+    def schedule_line(self, todo: Sequence[ThicknessTask], workers: int | None) -> str:
+        """One log line: the start order of ``todo`` and, when the task times and the
+        number of workers are known, the expected wall time."""
+        if self.expected_s is None:
+            return f"schedule: {len(todo)} task(s) coarse to fine in t (no earlier task times known)"
+        cost = dict(zip(self.thicknesses_m, self.expected_s))
+        costs = [cost[task.thickness_m] for task in todo]
+        line = (f"schedule: {len(todo)} task(s) longest first by the task times in {self.expected_from}; "
+                f"expected {sum(costs):.0f} s of task time")
+        if workers:
+            line += f", {expected_makespan(costs, workers) / 60:.1f} min wall on {workers} worker(s)"
+        return line
 
 
 def default_parts_dir(out) -> Path:
@@ -559,8 +572,8 @@ def _iterate_dask(task_fn, tasks, scheduler):
         raise BuildError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
     try:
         futures = {}
-        for task in tasks:
-            fut = client.submit(task_fn, task, pure=False,
+        for rank, task in enumerate(tasks):  # the plan's start order, as priorities
+            fut = client.submit(task_fn, task, pure=False, priority=len(tasks) - rank,
                                 key=f"library-t{round(task.thickness_m * 1e9)}nm-{task.key}-{os.getpid()}")
             futures[fut.key] = (fut, task)
         for fut in as_completed([f for f, _ in futures.values()]):
@@ -596,7 +609,8 @@ def run_build(plan: BuildPlan, *, workers: int = 2, threads: int | None = None, 
     progress : bool
         Show the tqdm bar on stderr.
     log : callable, optional
-        Receives one line per finished thickness (default: printed to stderr).
+        Receives the schedule line (`BuildPlan.schedule_line`, when there is anything
+        to compute) and one line per thickness (default: printed to stderr).
 
     Returns
     -------
@@ -627,6 +641,7 @@ def run_build(plan: BuildPlan, *, workers: int = 2, threads: int | None = None, 
         for t in sorted(outcomes):
             bar.line(describe_outcome(outcomes[t]))
         if todo:
+            bar.line(plan.schedule_line(todo, None if scheduler is not None else max(1, min(workers, len(todo)))))
             it = (_iterate_dask(plan.task_fn, todo, scheduler) if scheduler is not None
                   else _iterate_local(plan.task_fn, todo, min(workers, len(todo))))
             for task, outcome in it:
@@ -710,7 +725,7 @@ TASK_FUNCTIONS: dict[str, Callable[[ThicknessTask], TaskOutcome]] = {
 
 def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str = DEFAULT_PRESET,
                source: str = "fe", settings=None, parts_dir=None, n_grid: int = DEFAULT_GRID_POINTS,
-               command: str = "", options: dict[str, Any] | None = None) -> BuildPlan:
+               command: str = "", options: dict[str, Any] | None = None, schedule_from="auto") -> BuildPlan:
     """Make the plan of a build from its knobs.
 
     Parameters
@@ -728,6 +743,10 @@ def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str
         Solver settings (FE builds); `library_settings()` when None.
     parts_dir : path-like, optional
         Part files; default `default_parts_dir(out)`.
+    schedule_from : path-like or "auto" or None
+        A library file of an earlier build on the same preset whose task times order the
+        tasks longest first (`actuator_fe.schedule`); "auto": ``out`` itself when it
+        exists; None, or a file without usable times: coarse to fine in t.
     """
     if thicknesses_m is not None and count is not None:
         raise BuildError("give either a thickness list or a count, not both")
@@ -736,10 +755,17 @@ def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str
     if source not in TASK_FUNCTIONS:
         raise BuildError(f"source must be one of {', '.join(TASK_FUNCTIONS)} (got {source!r})")
     config = fe_config(preset, settings) if source == "fe" else synthetic_config(preset=preset)
-    return BuildPlan(thicknesses_m=tuple(thicknesses_m), config=config, task_fn=TASK_FUNCTIONS[source],
+    thicknesses_m = check_thicknesses(thicknesses_m)
+    source_file = Path(out) if schedule_from == "auto" else schedule_from
+    expected = None
+    if source_file is not None:
+        expected = expected_task_times(source_file, thicknesses_m, preset)
+    return BuildPlan(thicknesses_m=thicknesses_m, config=config, task_fn=TASK_FUNCTIONS[source],
                      out=Path(out), parts_dir=Path(parts_dir) if parts_dir else default_parts_dir(out),
                      provenance=provenance_for(config, command=command), n_grid=n_grid,
-                     options=dict(options or {}))
+                     options=dict(options or {}),
+                     expected_s=None if expected is None else tuple(expected),
+                     expected_from="" if expected is None else str(source_file))
 
 
 def _never_compute(task: ThicknessTask) -> TaskOutcome:

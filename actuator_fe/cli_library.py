@@ -35,6 +35,9 @@ def add_arguments(parser) -> None:
                         help="run the tasks on a Dask distributed cluster at ADDR (tcp://host:port)")
     parser.add_argument("--parts", default=None, metavar="DIR",
                         help="folder of the per-thickness part files (default: <out folder>/.parts)")
+    parser.add_argument("--schedule-from", default="auto", metavar="H5",
+                        help="start the tasks longest first by the task times recorded in this library file "
+                             "(same mesh preset); 'none': coarse to fine in t (default: --out, if it exists)")
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of each curve "
                              "(default: none, each curve goes on to K = 2 or the Gent limit)")
@@ -71,6 +74,8 @@ def run(args) -> int:
     out = Path(args.out)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
+    if args.schedule_from not in ("auto", "none") and not Path(args.schedule_from).is_file():
+        raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
     try:
         if args.from_parts:
             from .build import default_parts_dir, plan_from_parts
@@ -82,7 +87,9 @@ def run(args) -> int:
             settings = None if args.max_dv is None else library_settings(max_volume_change=args.max_dv)
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,
-                              command=_command_line())
+                              command=_command_line(),
+                              schedule_from={"auto": "auto", "none": None}.get(args.schedule_from,
+                                                                               args.schedule_from))
         report = run_build(plan, workers=0 if args.from_parts else args.workers, threads=args.threads,
                            scheduler=None if args.from_parts else args.scheduler,
                            progress=not args.no_progress)

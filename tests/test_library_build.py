@@ -185,11 +185,11 @@ def test_a_failed_thickness_is_recorded_and_retried(tmp_path):
     lib = read_library(report.path)
     assert lib.thickness_m.size == 5
     assert lib.attrs["build"]["failed"][0]["thickness_m"] == SIX[2]
-    assert any("FAILED" in s and "2.5000" in s for s in lines) and len(lines) == 6
+    assert any("FAILED" in s and "2.5000" in s for s in lines) and len(lines) == 1 + 6
     again = B.BuildPlan(**{**plan.__dict__, "options": {}})
     lines.clear()
     report = B.run_build(again, workers=0, progress=False, log=lines.append)
-    assert report.ok and report.n_reused == 5 and len(lines) == 6
+    assert report.ok and report.n_reused == 5 and len(lines) == 5 + 1 + 1
     assert read_library(report.path).thickness_m.size == 6
 
 
@@ -202,8 +202,8 @@ def test_an_unusable_curve_is_a_result_not_a_crash(tmp_path):
 def test_log_line_per_thickness(tmp_path):
     lines = []
     B.run_build(_plan(tmp_path, thicknesses=SIX[:2]), workers=0, progress=False, log=lines.append)
-    assert len(lines) == 2
-    assert lines[0].startswith("t = 1.5000 mm: 200 points") and "stop: K=2 reached" in lines[0]
+    assert len(lines) == 3 and lines[0].startswith("schedule: 2 task(s) coarse to fine in t")
+    assert lines[1].startswith("t = 1.5000 mm: 200 points") and "stop: K=2 reached" in lines[1]
 
 
 # ---------------------------------------------------------------- parallel ----
@@ -251,6 +251,7 @@ def _cli(*args, cwd=REPO):
     (["--out", "x.txt"], "--out"),
     (["--max-dv", "-1"], "--max-dv must be > 0"),
     (["--mesh", "nonesuch", "--thickness", "2"], "unknown mesh preset"),
+    (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
 ])
 def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
     r = _cli("--out", str(tmp_path / "l.h5"), *args, "--no-figures")
@@ -390,7 +391,7 @@ def test_coarse_fe_build_through_dask_then_local(coarse_build):
     assert dask_report.ok, B.summary_table(dask_report)
     assert report.ok, B.summary_table(report)
     assert report.n_reused == 2 and not report.outcomes[1].from_part
-    assert len(lines) == 2 + 3
+    assert len(lines) == (1 + 2) + (1 + 3)  # schedule and thickness lines of both runs
     lib = read_library(report.path)
     np.testing.assert_allclose(lib.thickness_m, COARSE)
     assert lib.attrs["source"] == "fe" and lib.attrs["mesh"]["preset"] == "coarse"
