@@ -47,6 +47,11 @@ class SymmetricSolver:
         Iterative refinement steps of every solve, with the residual of the full
         symmetric matrix (the bordered matrix mixes scales of 1e-9 to 1e6).
 
+    Two sets of factors can be kept (``slot`` 0 and 1 of `factor` and `solve`), of
+    matrices with the same pattern: with PARDISO they are its factors ``mnum`` 1 and 2
+    of one analysis, so a matrix factored in slot 1 gets exactly the factors slot 0
+    would have given it.
+
     Attributes
     ----------
     backend : str
@@ -68,15 +73,15 @@ class SymmetricSolver:
         self.backend = backend
         self.reuse_analysis = reuse_analysis
         self.refine_steps = int(refine_steps)
-        self._upper = None
+        self._upper = [None, None]
         self.factor_time_s = 0.0
         self.solve_time_s = 0.0
         self.n_factor = 0
         self.n_solve = 0
         self._pardiso = None
         self._analysed_pattern = None
-        self._matrix = None
-        self._lu = None
+        self._matrix = [None, None]
+        self._lu = [None, None]
         self._index_cache = None
 
     # ---------------------------------------------------------------- PARDISO
@@ -102,8 +107,9 @@ class SymmetricSolver:
             self._index_cache = cached
         return cached[2], cached[3]
 
-    def _pardiso_call(self, phase: int, A, b):
-        """One PARDISO phase (pypardiso's argument list, with cached one-based indices)."""
+    def _pardiso_call(self, phase: int, A, b, slot: int = 0):
+        """One PARDISO phase (pypardiso's argument list, with cached one-based indices)
+        on the factors ``mnum = slot + 1`` of at most two."""
         import ctypes
 
         ps = self._pardiso
@@ -113,7 +119,7 @@ class SymmetricSolver:
         error = ctypes.c_int32(0)
         i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
         ps._mkl_pardiso(ps.pt.ctypes.data_as(ctypes.POINTER(ps._pt_type[0])),
-                        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),
+                        ctypes.byref(ctypes.c_int32(2)), ctypes.byref(ctypes.c_int32(slot + 1)),
                         ctypes.byref(ctypes.c_int32(ps.mtype)), ctypes.byref(ctypes.c_int32(phase)),
                         ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(f64),
                         ia.ctypes.data_as(i32), ja.ctypes.data_as(i32), ps.perm.ctypes.data_as(i32),
@@ -126,46 +132,52 @@ class SymmetricSolver:
             raise PyPardisoError(error.value)
         return np.ascontiguousarray(x)
 
-    def factor(self, upper: sp.csr_matrix) -> None:
-        """Factor the symmetric matrix whose upper triangle (with full diagonal) is ``upper``."""
+    def factor(self, upper: sp.csr_matrix, slot: int = 0) -> None:
+        """Factor the symmetric matrix whose upper triangle (with full diagonal) is
+        ``upper``, into factor set ``slot`` (0 or 1)."""
+        if slot not in (0, 1):
+            raise ValueError(f"SymmetricSolver.factor: `slot` must be 0 or 1, got {slot!r}")
         t0 = time.perf_counter()
-        self._upper = upper
+        self._upper[slot] = upper
         if self.backend == "pardiso":
             A = upper if upper.has_sorted_indices else upper.sorted_indices()
-            self._matrix = A
+            self._matrix[slot] = A
             key = (A.shape[0], A.nnz)
             if self._pardiso is None:
                 self._pardiso = self._new_pardiso()
             b = np.zeros((A.shape[0], 1))
-            if self.reuse_analysis and self._analysed_pattern == key:
-                self._pardiso_call(22, A, b)
-            else:
-                self._pardiso_call(12, A, b)
+            if self._analysed_pattern == key and (self.reuse_analysis or slot == 1):
+                self._pardiso_call(22, A, b, slot)
+            else:  # a new analysis invalidates both factor sets
+                self._pardiso_call(12, A, b, slot)
                 self._analysed_pattern = key
+                self._matrix[1 - slot] = None
         else:
             from scipy.sparse.linalg import splu
 
             full = (upper + sp.triu(upper, k=1).T).tocsc()
-            self._lu = splu(full)
+            self._lu[slot] = splu(full)
         self.factor_time_s += time.perf_counter() - t0
         self.n_factor += 1
 
-    def _solve_once(self, rhs):
+    def _solve_once(self, rhs, slot):
         if self.backend == "pardiso":
+            if self._matrix[slot] is None:
+                raise RuntimeError(f"SymmetricSolver.solve: no factors in slot {slot}")
             b = np.asfortranarray(rhs.reshape(rhs.shape[0], -1), dtype=float)
-            return self._pardiso_call(33, self._matrix, b).reshape(rhs.shape)
-        return self._lu.solve(rhs)
+            return self._pardiso_call(33, self._matrix[slot], b, slot).reshape(rhs.shape)
+        return self._lu[slot].solve(rhs)
 
-    def _matvec(self, x):
-        U = self._upper
+    def _matvec(self, x, slot):
+        U = self._upper[slot]
         return U @ x + U.T @ x - U.diagonal().reshape((-1,) + (1,) * (x.ndim - 1)) * x
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve with the current factors; ``rhs`` shape (n,) or (n, k)."""
+    def solve(self, rhs: np.ndarray, slot: int = 0) -> np.ndarray:
+        """Solve with the factors of ``slot``; ``rhs`` shape (n,) or (n, k)."""
         t0 = time.perf_counter()
-        x = self._solve_once(rhs)
+        x = self._solve_once(rhs, slot)
         for _ in range(self.refine_steps):
-            x = x + self._solve_once(rhs - self._matvec(x))
+            x = x + self._solve_once(rhs - self._matvec(x, slot), slot)
         self.solve_time_s += time.perf_counter() - t0
         self.n_solve += 1
         return x
@@ -186,6 +198,7 @@ class SymmetricSolver:
             self._pardiso = None
             self._analysed_pattern = None
             self._index_cache = None
+            self._matrix = [None, None]
 
     def __del__(self):
         self.release()

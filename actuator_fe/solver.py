@@ -9,6 +9,8 @@ whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singu
   sphere); modified Newton (factors kept while the residual contracts) on request.
 - Predictor: secant extrapolation of the two last converged states (all unknowns);
   an attempt that wanders off is abandoned early and retried from the last state.
+  Attempts from the last state after the first reuse its evaluation and factors
+  (`_Newton.anchor_at`): the tangent does not depend on the target volume.
 - Safeguard: backtracking on the step length when a trial state is inadmissible
   (``J <= 0`` at a quadrature point, or a Gent material at its locking limit) or does
   not reduce the scaled residual.
@@ -390,6 +392,56 @@ class _Newton:
         g_min = min(part.material.shear_modulus_Pa for part in pb.parts)
         self.force_scale = g_min * float(np.sum(pb.cav_dA))
         self.solid_volume = float(sum(np.sum(part.dx) for part in pb.parts))
+        self.k_pc = int(np.flatnonzero(self.is_c)[0])
+        # the last converged state, with its evaluation and factors once an attempt has
+        # started from it (`anchor_at`)
+        self._anchor_z = None
+        self._anchor_ev = None
+        self.anchoring = settings.newton == "full"
+        self.n_anchor_reuses = 0
+
+    def anchor_at(self, z) -> None:
+        """Declare ``z`` the state that retries and rescues start from (the last converged
+        state).
+
+        The tangent does not depend on the target volume, and the residual depends on it
+        only in the volume equation. So the first attempt that starts from ``z`` keeps its
+        evaluation and factors it, and every later attempt from the
+        same object reuses both: the same iterates, without a tangent and a
+        factorisation. The factors are the solver's second set (``slot=1``), of the
+        same analysis, so they equal those the attempt would have computed. Full Newton
+        only."""
+        if z is not self._anchor_z:
+            self._anchor_z, self._anchor_ev = z, None
+
+    def release(self) -> None:
+        """Free the solver's factors."""
+        self.solver.release()
+        self._anchor_z = self._anchor_ev = None
+
+    def _anchored_start(self, vt, v0, s: InflationSettings):
+        """`_start` at the anchor state: its kept evaluation (made and factored the first
+        time) with the volume equation of the target ``vt``."""
+        z = self._anchor_z
+        if self._anchor_ev is None:
+            ev = self.evaluate(z, vt, tangent=True)
+            if not ev.admissible:
+                return ev, math.inf, (False, z, ev, 0, [], "inadmissible start")
+            try:
+                self.solver.factor(ev.matrix, slot=1)
+            except Exception as exc:  # PARDISO errors, singular factors
+                return ev, math.inf, (False, z, ev, 0, [], f"factorisation failed: {exc}")
+            self._anchor_ev = ev
+        else:
+            self.n_anchor_reuses += 1
+        ev = self._anchor_ev
+        residual = ev.residual.copy()
+        residual[self.k_pc] = -(ev.volume - vt)  # as `MixedProblem.evaluate` forms it
+        ev = replace(ev, residual=residual)
+        rn = self.norm(ev, v0)
+        if rn < s.residual_tol:
+            return ev, rn, (True, z, ev, 0, [rn], "")
+        return ev, rn, None
 
     def evaluate(self, z, vt, tangent=True):
         t0 = time.perf_counter()
@@ -443,9 +495,13 @@ class _Newton:
         s, pb = settings or self.s, self.pb
         modified = s.newton == "modified"
         refresh = not (modified and self.have_factors)
-        # the first iteration's tangent comes with the start's residual (the same
-        # residual either way); it is wasted only when the start has already converged
-        ev, rn, done = self._start(z, vt, v0, s, tangent=refresh)
+        anchored = self.anchoring and not modified and z is self._anchor_z
+        if anchored:
+            ev, rn, done = self._anchored_start(vt, v0, s)
+        else:
+            # the first iteration's tangent comes with the start's residual (the same
+            # residual either way); it is wasted only when the start has already converged
+            ev, rn, done = self._start(z, vt, v0, s, tangent=refresh)
         if done is not None:
             return done
         history = [rn]
@@ -460,15 +516,19 @@ class _Newton:
             return False, z, ev, it, history, msg
         for it in range(1, max_its + 1):
             fresh = False
-            if refresh:
-                evk = self.with_tangent(ev, z, vt)
-                try:
-                    self.solver.factor(evk.matrix)
-                except Exception as exc:  # PARDISO errors, singular factors
-                    self.have_factors = False
-                    return False, z, ev, it, history, f"factorisation failed: {exc}"
-                self.have_factors, fresh = True, True
-            dz = self.solver.solve(-ev.residual)
+            if anchored and it == 1:  # the anchor's factors are this state's
+                fresh = True
+                dz = self.solver.solve(-ev.residual, slot=1)
+            else:
+                if refresh:
+                    evk = self.with_tangent(ev, z, vt)
+                    try:
+                        self.solver.factor(evk.matrix)
+                    except Exception as exc:  # PARDISO errors, singular factors
+                        self.have_factors = False
+                        return False, z, ev, it, history, f"factorisation failed: {exc}"
+                    self.have_factors, fresh = True, True
+                dz = self.solver.solve(-ev.residual)
             self.n_iterations += 1
             alpha, accepted, evt, rnt = 1.0, False, None, np.inf
             if fresh and s.line_search == "projected" and np.all(np.isfinite(dz)):
@@ -758,6 +818,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         vt = target_volume(dv_new)
         # predictor
         z0 = history_z[-1]
+        newton.anchor_at(z0)  # retries and rescues start here
         if s.predictor == "secant" and len(history_z) >= 2:
             ratio = (dv_new - dv_prev) / (history_dv[-1] - history_dv[-2])
             zp = z0 + ratio * (z0 - history_z[-2])  # an inadmissible zp fails at once
@@ -821,12 +882,13 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
             inc = min(inc * s.growth, s.max_increment)
         elif its > 2 * s.easy_iterations:
             inc = max(inc * s.cutback, s.min_increment)  # a hard step: take smaller ones
-    solver.release()
+    newton.release()
     n = len(rec["dv"])
     timings = dict(assembly_s=newton.assembly_time_s, n_assembly=newton.n_assembly,
                    tangent_assembly_s=newton.tangent_time_s, n_tangent_assembly=newton.n_tangent,
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
+                   n_anchor_reuses=newton.n_anchor_reuses,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
                    n_relaxed_steps=newton.n_relaxed, n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)

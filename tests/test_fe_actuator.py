@@ -221,3 +221,27 @@ def test_retry_after_a_stalled_predicted_attempt_is_optional(monkeypatch, retry)
     else:
         assert calls[2] < calls[1]  # cut back
     assert ("retry_after_stall" in r.settings) and (r.settings["retry_after_stall"] is retry)
+
+
+def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates():
+    """Every attempt from the last converged state after the first reuses that state's
+    evaluation and factors: bitwise the same attempt, one factorisation fewer."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver
+    from actuator_fe.solver import _Newton
+
+    pb = MixedProblem(load_committed_mesh("actuator_t4.0_half_coarse"), MATERIALS)
+    z0 = pb.zero_state()
+    v0 = pb.cavity_volume(z0)
+    s = InflationSettings(volume_scale_m3=V0_M3)
+    anchored = _Newton(pb, s, SymmetricSolver())
+    anchored.anchor_at(z0)
+    first = anchored.run(z0, v0 + 0.05 * V0_M3 / 2, v0)
+    n_factor = anchored.solver.n_factor
+    second = anchored.run(z0, v0 + 0.02 * V0_M3 / 2, v0)
+    assert anchored.n_anchor_reuses == 1 and first[0] and second[0]
+    fresh = _Newton(pb, s, SymmetricSolver())
+    plain = fresh.run(z0, v0 + 0.02 * V0_M3 / 2, v0)
+    assert second[3] == plain[3] and second[4] == plain[4]  # iterations, residual history
+    np.testing.assert_array_equal(second[1], plain[1])
+    assert anchored.solver.n_factor - n_factor == fresh.solver.n_factor - 1

@@ -45,3 +45,35 @@ def test_solves_bordered_system(backend):
 def test_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
         SymmetricSolver("umfpack")
+
+
+@pytest.mark.parametrize("backend", ["superlu", pytest.param("pardiso", marks=pytest.mark.skipif(
+    not pardiso_available(), reason="pypardiso/MKL not installed"))])
+def test_two_factor_sets_of_one_pattern(backend):
+    tm = cube_patch(n=2)
+    mats = {"ecoflex": Gent(shear_modulus_Pa=1.0, locking_parameter=5.0),
+            "elite": NeoHookean(shear_modulus_Pa=20.0, bulk_modulus_Pa=1e5)}
+    pb = MixedProblem(tm, mats)
+    rng = np.random.default_rng(1)
+    upper, b = [], None
+    for _ in range(2):
+        z = pb.zero_state()
+        z[pb.free] = 0.01 * rng.standard_normal(pb.n_free)
+        ev = pb.evaluate(z, -0.9)
+        upper.append(ev.matrix)
+        b = ev.residual
+    one = SymmetricSolver(backend)
+    one.factor(upper[0])
+    one.factor(upper[1], slot=1)
+    x0, x1 = one.solve(b), one.solve(b, slot=1)
+    for A, x in zip(upper, (x0, x1)):
+        dense = A.toarray()
+        full = dense + dense.T - np.diag(np.diag(dense))
+        assert np.linalg.norm(full @ x - b) < 1e-9 * np.linalg.norm(b)
+    # the second set holds exactly the factors the first would have given that matrix
+    other = SymmetricSolver(backend)
+    other.factor(upper[0])
+    other.factor(upper[1])
+    np.testing.assert_array_equal(x1, other.solve(b))
+    with pytest.raises(ValueError, match="slot"):
+        one.factor(upper[0], slot=2)
