@@ -155,8 +155,9 @@ class BuildPlan:
     options : dict
         Non-fingerprinted run options handed to every task.
     expected_s : tuple of float, optional
-        Expected wall time of each thickness's task [s] (same order as
-        ``thicknesses_m``); the tasks then start longest first (`tasks`).
+        Expected wall time of each thickness's task [s], in the order of
+        ``thicknesses_m`` (which must then be given sorted and distinct); the tasks
+        then start longest first (`tasks`).
     expected_from : str
         Where ``expected_s`` came from (for the build's log).
     """
@@ -173,9 +174,12 @@ class BuildPlan:
     expected_from: str = ""
 
     def __post_init__(self):
+        given = tuple(float(x) for x in self.thicknesses_m)
         object.__setattr__(self, "thicknesses_m", check_thicknesses(self.thicknesses_m))
         if self.expected_s is not None:
             e = tuple(float(x) for x in self.expected_s)
+            if given != self.thicknesses_m:
+                raise BuildError("expected_s needs the thicknesses sorted and distinct (its order is theirs)")
             if len(e) != len(self.thicknesses_m) or not all(np.isfinite(e)):
                 raise BuildError("expected_s must give one finite time per thickness")
             object.__setattr__(self, "expected_s", e)
@@ -205,7 +209,8 @@ class BuildPlan:
         """One log line: the start order of ``todo`` and, when the task times and the
         number of workers are known, the expected wall time."""
         if self.expected_s is None:
-            return f"schedule: {len(todo)} task(s) coarse to fine in t (no earlier task times known)"
+            return (f"schedule: {len(todo)} task(s) coarse to fine in t (no task times of an earlier build "
+                    f"of this source and preset)")
         cost = dict(zip(self.thicknesses_m, self.expected_s))
         costs = [cost[task.thickness_m] for task in todo]
         line = (f"schedule: {len(todo)} task(s) longest first by the task times in {self.expected_from}; "
@@ -744,9 +749,9 @@ def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str
     parts_dir : path-like, optional
         Part files; default `default_parts_dir(out)`.
     schedule_from : path-like or "auto" or None
-        A library file of an earlier build on the same preset whose task times order the
-        tasks longest first (`actuator_fe.schedule`); "auto": ``out`` itself when it
-        exists; None, or a file without usable times: coarse to fine in t.
+        A library file of an earlier build of the same source and preset whose task
+        times order the tasks longest first (`actuator_fe.schedule`); "auto": ``out``
+        itself when it exists; None, or a file without usable times: coarse to fine in t.
     """
     if thicknesses_m is not None and count is not None:
         raise BuildError("give either a thickness list or a count, not both")
@@ -759,7 +764,7 @@ def plan_build(*, out, thicknesses_m=None, count: int | None = None, preset: str
     source_file = Path(out) if schedule_from == "auto" else schedule_from
     expected = None
     if source_file is not None:
-        expected = expected_task_times(source_file, thicknesses_m, preset)
+        expected = expected_task_times(source_file, thicknesses_m, preset, source)
     return BuildPlan(thicknesses_m=thicknesses_m, config=config, task_fn=TASK_FUNCTIONS[source],
                      out=Path(out), parts_dir=Path(parts_dir) if parts_dir else default_parts_dir(out),
                      provenance=provenance_for(config, command=command), n_grid=n_grid,

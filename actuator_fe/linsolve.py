@@ -49,8 +49,9 @@ class SymmetricSolver:
 
     Two sets of factors can be kept (``slot`` 0 and 1 of `factor` and `solve`), of
     matrices with the same pattern: with PARDISO they are its factors ``mnum`` 1 and 2
-    of one analysis, so a matrix factored in slot 1 gets exactly the factors slot 0
-    would have given it.
+    of one analysis, so (with ``reuse_analysis``) a matrix factored in slot 1 gets
+    exactly the factors slot 0 would have given it. A new analysis (another pattern,
+    or every factorisation in slot 0 without ``reuse_analysis``) empties the other set.
 
     Attributes
     ----------
@@ -182,6 +183,10 @@ class SymmetricSolver:
         self.n_solve += 1
         return x
 
+    def has_factors(self, slot: int = 0) -> bool:
+        """Whether factor set ``slot`` holds factors (a new analysis empties the other set)."""
+        return (self._matrix if self.backend == "pardiso" else self._lu)[slot] is not None
+
     def inertia(self):
         """(positive, negative) eigenvalue counts of the last PARDISO factorisation, or None."""
         if self.backend != "pardiso" or self._pardiso is None:
@@ -191,8 +196,12 @@ class SymmetricSolver:
     def release(self) -> None:
         """Free PARDISO's internal memory."""
         if getattr(self, "_pardiso", None) is not None:
-            try:
-                self._pardiso.free_memory(everything=True)
+            try:  # phase -1 with this handle's maxfct (pypardiso's own call passes 1)
+                A = next((m for m in self._matrix if m is not None), None)
+                if A is None:
+                    self._pardiso.free_memory(everything=True)
+                else:
+                    self._pardiso_call(-1, A, np.zeros((A.shape[0], 1)))
             except Exception:
                 pass
             self._pardiso = None

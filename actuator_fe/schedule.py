@@ -12,7 +12,7 @@ Two orders:
 
 The expected times come from an earlier build's library file (`expected_task_times`):
 each curve's recorded ``wall_time_s``, interpolated linearly in t, used only when that
-file was built on the same mesh preset. Pure functions, except for reading that file.
+file was built from the same source on the same mesh preset. Pure functions, except for reading that file.
 """
 
 from __future__ import annotations
@@ -59,11 +59,20 @@ def expected_makespan(costs_in_start_order: Sequence[float], workers: int) -> fl
     return max(free_at)
 
 
-def expected_task_times(path, thicknesses_m: Sequence[float], preset: str) -> np.ndarray | None:
+def _seconds(meta) -> float:
+    try:
+        return float(meta["wall_time_s"])
+    except (TypeError, KeyError, ValueError):
+        return float("nan")
+
+
+def expected_task_times(path, thicknesses_m: Sequence[float], preset: str, source: str = "fe") -> np.ndarray | None:
     """Expected wall time [s] of each thickness's task, from the library file ``path``.
 
-    Returns None when the file is missing or unreadable, was built on another mesh
-    preset, or records fewer than two task times.
+    Linear in t between the recorded thicknesses, and the nearest recorded time beyond
+    them. Returns None when the file is missing or unreadable, was built from another
+    source (FE or synthetic) or on another mesh preset, or records fewer than two task
+    times.
     """
     from .library import LibraryFormatError, read_library
 
@@ -75,10 +84,10 @@ def expected_task_times(path, thicknesses_m: Sequence[float], preset: str) -> np
     except (OSError, LibraryFormatError, KeyError, ValueError):
         return None
     mesh = lib.attrs.get("mesh")
-    if not isinstance(mesh, dict) or mesh.get("preset") != preset:
+    if lib.attrs.get("source") != source or not isinstance(mesh, dict) or mesh.get("preset") != preset:
         return None
-    known = sorted((c.thickness_m, float(c.meta["wall_time_s"])) for c in lib.raw
-                   if np.isfinite(float(c.meta.get("wall_time_s", np.nan))))
+    known = sorted((c.thickness_m, _seconds(c.meta)) for c in lib.raw)
+    known = [(t, s) for t, s in known if np.isfinite(s)]
     if len(known) < 2:
         return None
     t, s = np.array(known).T

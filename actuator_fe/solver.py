@@ -420,50 +420,32 @@ class _Newton:
         self._anchor_z = self._anchor_ev = None
 
     def _anchored_start(self, vt, v0, s: InflationSettings):
-        """`_start` at the anchor state: its kept evaluation (made and factored the first
-        time) with the volume equation of the target ``vt``."""
+        """`_start` at the anchor state: its kept evaluation (made the first time) with
+        the volume equation of the target ``vt``, and its factors in the solver's second
+        set; returns (evaluation, scaled residual, None) or, when the attempt ends at
+        its start, (evaluation, residual, attempt result) as `run` would."""
         z = self._anchor_z
-        if self._anchor_ev is None:
+        ev = self._anchor_ev
+        if ev is None:
             ev = self.evaluate(z, vt, tangent=True)
             if not ev.admissible:
                 return ev, math.inf, (False, z, ev, 0, [], "inadmissible start")
-            try:
-                self.solver.factor(ev.matrix, slot=1)
-            except Exception as exc:  # PARDISO errors, singular factors
-                return ev, math.inf, (False, z, ev, 0, [], f"factorisation failed: {exc}")
-            self._anchor_ev = ev
-        else:
-            self.n_anchor_reuses += 1
-        ev = self._anchor_ev
         residual = ev.residual.copy()
         residual[self.k_pc] = -(ev.volume - vt)  # as `MixedProblem.evaluate` forms it
         ev = replace(ev, residual=residual)
         rn = self.norm(ev, v0)
         if rn < s.residual_tol:
             return ev, rn, (True, z, ev, 0, [rn], "")
+        if self._anchor_ev is not None and self.solver.has_factors(slot=1):
+            self.n_anchor_reuses += 1
+            return ev, rn, None
+        try:
+            self.solver.factor(ev.matrix, slot=1)
+        except Exception as exc:  # PARDISO errors, singular factors
+            self._anchor_ev = None
+            return ev, rn, (False, z, ev, 1, [rn], f"factorisation failed: {exc}")
+        self._anchor_ev = ev
         return ev, rn, None
-
-    def evaluate(self, z, vt, tangent=True):
-        t0 = time.perf_counter()
-        ev = self.pb.evaluate(z, vt, tangent=tangent)
-        self._count(time.perf_counter() - t0, tangent)
-        return ev
-
-    def with_tangent(self, ev, z, vt):
-        """``ev`` at ``z`` with its matrix (from the point data it kept, when it did)."""
-        if ev.matrix is not None:
-            return ev
-        t0 = time.perf_counter()
-        ev = self.pb.with_tangent(ev, z, vt)
-        self._count(time.perf_counter() - t0, True)
-        return ev
-
-    def _count(self, dt, tangent):
-        self.assembly_time_s += dt
-        self.n_assembly += 1
-        if tangent:
-            self.tangent_time_s += dt
-            self.n_tangent += 1
 
     def norm(self, ev, v0) -> float:
         r = ev.residual
@@ -485,7 +467,9 @@ class _Newton:
     def run(self, z, vt, v0, settings: InflationSettings | None = None):
         """Iterate from ``z`` to the target volume ``vt``; returns (ok, z, ev, its, history, msg).
 
-        Full Newton assembles and factors the tangent at every iteration. Modified
+        Full Newton assembles and factors the tangent at every iteration, except the
+        first of an attempt from the anchor state (`anchor_at`), whose kept factors are
+        that state's. Modified
         Newton keeps the last factors (also across steps) while the scaled residual
         contracts by at least ``refresh_ratio`` per iteration, and refreshes them
         otherwise (a re-solve costs a few percent of a factorisation, FE-NOTES.md).

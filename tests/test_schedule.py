@@ -40,10 +40,10 @@ def test_longest_first_breaks_ties_by_index():
     assert longest_first([1.0, 3.0, 3.0, 2.0]) == [1, 2, 3, 0]
 
 
-def _timed_library(path, thicknesses, seconds, preset="library"):
+def _timed_library(path, thicknesses, seconds, preset="library", source="fe"):
     curves = [dataclasses.replace(c, meta={"wall_time_s": s})
               for c, s in zip(synthetic_curves(thicknesses, n_points=50), seconds)]
-    return write_library(path, curves, provenance={"source": "fe", "mesh": {"preset": preset}})
+    return write_library(path, curves, provenance={"source": source, "mesh": {"preset": preset}})
 
 
 def test_expected_times_interpolate_in_thickness_and_need_the_same_preset(tmp_path):
@@ -51,6 +51,9 @@ def test_expected_times_interpolate_in_thickness_and_need_the_same_preset(tmp_pa
     got = expected_task_times(lib, [1.5e-3, 2.0e-3, 3.25e-3, 4.0e-3], "library")
     np.testing.assert_allclose(got, [100.0, 200.0, 225.0, 150.0])
     assert expected_task_times(lib, [2.0e-3], "coarse") is None
+    assert expected_task_times(lib, [2.0e-3], "library", source="synthetic") is None
+    untimed = _timed_library(tmp_path / "untimed.h5", [1.5e-3, 4.0e-3], [100.0, None])
+    assert expected_task_times(untimed, [2.0e-3], "library") is None  # one usable time
     assert expected_task_times(tmp_path / "missing.h5", [2.0e-3], "library") is None
     (tmp_path / "junk.h5").write_bytes(b"not hdf5")
     assert expected_task_times(tmp_path / "junk.h5", [2.0e-3], "library") is None
@@ -58,7 +61,7 @@ def test_expected_times_interpolate_in_thickness_and_need_the_same_preset(tmp_pa
 
 def test_a_plan_starts_longest_first_from_the_earlier_build(tmp_path):
     out = tmp_path / "lib.h5"
-    _timed_library(out, EIGHT, EIGHTH_BUILD_S)
+    _timed_library(out, EIGHT, EIGHTH_BUILD_S, source="synthetic")  # the plan's source
     plan = B.plan_build(out=out, thicknesses_m=EIGHT, source="synthetic", parts_dir=tmp_path / "parts")
     started = [t.thickness_m for t in plan.tasks()]
     assert started == [EIGHT[i] for i in (2, 1, 7, 6, 0, 5, 4, 3)]
@@ -73,7 +76,7 @@ def test_a_plan_starts_longest_first_from_the_earlier_build(tmp_path):
 def test_the_start_order_does_not_change_the_library(tmp_path):
     from tests.test_library_build import assert_same_library
 
-    timed = _timed_library(tmp_path / "times.h5", EIGHT, EIGHTH_BUILD_S)
+    timed = _timed_library(tmp_path / "times.h5", EIGHT, EIGHTH_BUILD_S, source="synthetic")
     a = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=EIGHT, source="synthetic",
                      parts_dir=tmp_path / "pa", n_grid=301, schedule_from=timed)
     b = B.plan_build(out=tmp_path / "b.h5", thicknesses_m=EIGHT, source="synthetic",
@@ -82,3 +85,9 @@ def test_the_start_order_does_not_change_the_library(tmp_path):
     B.run_build(a, workers=0, progress=False, log=lambda s: None)
     B.run_build(b, workers=0, progress=False, log=lambda s: None)
     assert_same_library(tmp_path / "a.h5", tmp_path / "b.h5")
+
+
+def test_expected_times_need_the_thicknesses_in_order(tmp_path):
+    with pytest.raises(B.BuildError, match="sorted and distinct"):
+        B.BuildPlan(thicknesses_m=(2.0e-3, 1.5e-3), config={"kind": "synthetic"}, task_fn=B.synthetic_task,
+                    out=tmp_path / "l.h5", parts_dir=tmp_path / "p", expected_s=(1.0, 2.0))
