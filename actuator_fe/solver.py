@@ -447,6 +447,28 @@ class _Newton:
         self._anchor_ev = ev
         return ev, rn, None
 
+    def evaluate(self, z, vt, tangent=True):
+        t0 = time.perf_counter()
+        ev = self.pb.evaluate(z, vt, tangent=tangent)
+        self._count(time.perf_counter() - t0, tangent)
+        return ev
+
+    def with_tangent(self, ev, z, vt):
+        """``ev`` at ``z`` with its matrix (from the point data it kept, when it did)."""
+        if ev.matrix is not None:
+            return ev
+        t0 = time.perf_counter()
+        ev = self.pb.with_tangent(ev, z, vt)
+        self._count(time.perf_counter() - t0, True)
+        return ev
+
+    def _count(self, dt, tangent):
+        self.assembly_time_s += dt
+        self.n_assembly += 1
+        if tangent:
+            self.tangent_time_s += dt
+            self.n_tangent += 1
+
     def norm(self, ev, v0) -> float:
         r = ev.residual
         return math.sqrt(float(np.sum((r[self.is_u] / self.force_scale) ** 2))
