@@ -225,7 +225,7 @@ def test_retry_after_a_stalled_predicted_attempt_is_optional(monkeypatch, retry)
 
 def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates():
     """Every attempt from the last converged state after the first reuses that state's
-    evaluation and factors: bitwise the same attempt, one factorisation fewer."""
+    evaluation and factors: the same attempt, one factorisation fewer."""
     from actuator_fe.assembly import MixedProblem
     from actuator_fe.linsolve import SymmetricSolver
     from actuator_fe.solver import _Newton
@@ -242,6 +242,10 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     assert anchored.n_anchor_reuses == 1 and first[0] and second[0]
     fresh = _Newton(pb, s, SymmetricSolver())
     plain = fresh.run(z0, v0 + 0.02 * V0_M3 / 2, v0)
-    assert second[3] == plain[3] and second[4] == plain[4]  # iterations, residual history
-    np.testing.assert_array_equal(second[1], plain[1])
+    # same iterates; to rounding only, because PARDISO on several threads does not
+    # repeat a factorisation bitwise (one-thread runs were compared bitwise: the
+    # library builds of docs/fe-convergence.md, "Ninth session")
+    assert second[3] == plain[3]
+    np.testing.assert_allclose(second[4], plain[4], rtol=1e-6, atol=1e-9 * plain[4][0])
+    np.testing.assert_allclose(second[1], plain[1], rtol=0, atol=1e-9 * np.max(np.abs(plain[1])))
     assert anchored.solver.n_factor - n_factor == fresh.solver.n_factor - 1

@@ -70,10 +70,11 @@ def test_two_factor_sets_of_one_pattern(backend):
         dense = A.toarray()
         full = dense + dense.T - np.diag(np.diag(dense))
         assert np.linalg.norm(full @ x - b) < 1e-9 * np.linalg.norm(b)
-    # the second set holds exactly the factors the first would have given that matrix
+    # the second set holds the factors the first would have given that matrix (to
+    # rounding: several PARDISO threads need not repeat a factorisation bitwise)
     other = SymmetricSolver(backend)
     other.factor(upper[0])
     other.factor(upper[1])
-    np.testing.assert_array_equal(x1, other.solve(b))
+    np.testing.assert_allclose(x1, other.solve(b), rtol=1e-12, atol=1e-14 * np.max(np.abs(x1)))
     with pytest.raises(ValueError, match="slot"):
         one.factor(upper[0], slot=2)
