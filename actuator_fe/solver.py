@@ -397,7 +397,6 @@ class _Newton:
         # started from it (`anchor_at`)
         self._anchor_z = None
         self._anchor_ev = None
-        self.anchoring = settings.newton == "full"
         self.n_anchor_reuses = 0
 
     def anchor_at(self, z) -> None:
@@ -424,19 +423,16 @@ class _Newton:
         the volume equation of the target ``vt``, and its factors in the solver's second
         set; returns (evaluation, scaled residual, None) or, when the attempt ends at
         its start, (evaluation, residual, attempt result) as `run` would."""
-        z = self._anchor_z
-        ev = self._anchor_ev
-        if ev is None:
-            ev = self.evaluate(z, vt, tangent=True)
-            if not ev.admissible:
-                return ev, math.inf, (False, z, ev, 0, [], "inadmissible start")
-        residual = ev.residual.copy()
-        residual[self.k_pc] = -(ev.volume - vt)  # as `MixedProblem.evaluate` forms it
-        ev = replace(ev, residual=residual)
-        rn = self.norm(ev, v0)
-        if rn < s.residual_tol:
-            return ev, rn, (True, z, ev, 0, [rn], "")
-        if self._anchor_ev is not None and self.solver.has_factors(slot=1):
+        z, kept = self._anchor_z, self._anchor_ev
+        ev = None
+        if kept is not None:
+            residual = kept.residual.copy()
+            residual[self.k_pc] = -(kept.volume - vt)  # as `MixedProblem.evaluate` forms it
+            ev = replace(kept, residual=residual)
+        ev, rn, done = self._start(z, vt, v0, s, tangent=True, ev=ev)
+        if done is not None:
+            return ev, rn, done
+        if kept is not None and self.solver.has_factors(slot=1):
             self.n_anchor_reuses += 1
             return ev, rn, None
         try:
@@ -475,10 +471,12 @@ class _Newton:
                          + float(np.sum((r[self.is_p] / self.solid_volume) ** 2))
                          + float(np.sum((r[self.is_c] / v0) ** 2)))
 
-    def _start(self, z, vt, v0, s: InflationSettings, tangent: bool):
-        """Evaluate an attempt's start: (evaluation, scaled residual, None), or with the
-        attempt's result in place of None when the start is inadmissible or converged."""
-        ev = self.evaluate(z, vt, tangent=tangent)
+    def _start(self, z, vt, v0, s: InflationSettings, tangent: bool, ev=None):
+        """Evaluate an attempt's start (unless its evaluation ``ev`` is given):
+        (evaluation, scaled residual, None), or with the attempt's result in place of
+        None when the start is inadmissible or converged."""
+        if ev is None:
+            ev = self.evaluate(z, vt, tangent=tangent)
         if not ev.admissible:
             return ev, math.inf, (False, z, ev, 0, [], "inadmissible start")
         rn = self.norm(ev, v0)
@@ -501,7 +499,7 @@ class _Newton:
         s, pb = settings or self.s, self.pb
         modified = s.newton == "modified"
         refresh = not (modified and self.have_factors)
-        anchored = self.anchoring and not modified and z is self._anchor_z
+        anchored = not modified and z is self._anchor_z
         if anchored:
             ev, rn, done = self._anchored_start(vt, v0, s)
         else:
