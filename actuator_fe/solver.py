@@ -6,7 +6,9 @@ constraint and the whole bordered system is solved by Newton's method (factored 
 whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singular).
 
 - Newton: full Newton by default (2-3 iterations per step on the actuator and the
-  sphere); modified Newton (factors kept while the residual contracts) on request.
+  sphere), whose last iterations, once the residual is small, are chord steps on the
+  attempt's latest factors (``chord_below``); modified Newton (factors kept while the
+  residual contracts, across steps too) on request.
 - Predictor: secant extrapolation of the two last converged states (all unknowns);
   an attempt that wanders off is abandoned early and retried from the last state.
   Attempts from the last state after the first reuse its evaluation and factors
@@ -133,7 +135,16 @@ class InflationSettings:
         dV = 4) but not at t = 1.5 and 2.9 mm, where fresh tangents were needed anyway.
     refresh_ratio : float
         Modified Newton refreshes the tangent after an iteration that reduced the
-        scaled residual by less than this factor.
+        scaled residual by less than this factor; so does full Newton after a chord step.
+    chord_below : float or None
+        Full Newton: an iteration that starts below this scaled residual solves with the
+        attempt's latest factors (a chord step: no tangent, no factorisation), and keeps
+        doing so while each chord step contracts the residual by ``refresh_ratio``; a
+        chord step that does not decrease it is redone with a fresh tangent. Near the
+        solution Newton converges quadratically with a large constant (scaled residual
+        1.3e-4 -> 8.7e-7 -> 2.5e-11) and a chord step contracts by about 0.06, so two
+        chord steps replace the last fresh one. None: a fresh tangent every iteration.
+        Chord iterations are counted in ``InflationResult.timings['n_chord_iterations']``.
     max_backtracks : int
         Step-length halvings per Newton iteration.
     residual_growth : float
@@ -202,6 +213,7 @@ class InflationSettings:
     pseudo_transient_damping: float = 0.01
     newton: str = "full"
     refresh_ratio: float = 0.1
+    chord_below: float | None = 1e-4
     max_backtracks: int = 8
     residual_growth: float = 10.0
     line_search: str = "residual"
@@ -232,6 +244,8 @@ class InflationSettings:
             del out["stall_accept_tol"]
         if out["retry_after_stall"]:
             del out["retry_after_stall"]
+        if out["chord_below"] is None:
+            del out["chord_below"]
         return out
 
     def __post_init__(self):
@@ -283,6 +297,9 @@ class InflationSettings:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
             raise ValueError(f"InflationSettings: `newton` must be 'modified' or 'full', got {self.newton!r}")
+        if self.chord_below is not None and not (
+                isinstance(self.chord_below, (int, float)) and self.residual_tol < self.chord_below < 1.0):
+            raise ValueError("InflationSettings: `chord_below` must be None or in (residual_tol, 1)")
         if not 0.0 < self.refresh_ratio < 1.0:
             raise ValueError("InflationSettings: `refresh_ratio` must lie in (0, 1)")
         if self.predictor not in ("secant", "none"):
@@ -398,6 +415,7 @@ class _Newton:
         self._anchor_z = None
         self._anchor_ev = None
         self.n_anchor_reuses = 0
+        self.n_chord = 0  # full-Newton iterations on the attempt's earlier factors
 
     def anchor_at(self, z) -> None:
         """Declare ``z`` the state that retries and rescues start from (the last converged
@@ -518,21 +536,22 @@ class _Newton:
                 self.n_relaxed += 1
                 return True, best[1], best[2], it, history + [best[0]], ""
             return False, z, ev, it, history, msg
+        slot = 0  # the factor set of this attempt's latest factorisation
         for it in range(1, max_its + 1):
             fresh = False
             if anchored and it == 1:  # the anchor's factors are this state's
-                fresh = True
-                dz = self.solver.solve(-ev.residual, slot=1)
+                fresh, slot = True, 1
+            elif refresh:
+                evk = self.with_tangent(ev, z, vt)
+                try:
+                    self.solver.factor(evk.matrix)
+                except Exception as exc:  # PARDISO errors, singular factors
+                    self.have_factors = False
+                    return False, z, ev, it, history, f"factorisation failed: {exc}"
+                self.have_factors, fresh, slot = True, True, 0
             else:
-                if refresh:
-                    evk = self.with_tangent(ev, z, vt)
-                    try:
-                        self.solver.factor(evk.matrix)
-                    except Exception as exc:  # PARDISO errors, singular factors
-                        self.have_factors = False
-                        return False, z, ev, it, history, f"factorisation failed: {exc}"
-                    self.have_factors, fresh = True, True
-                dz = self.solver.solve(-ev.residual)
+                self.n_chord += not modified
+            dz = self.solver.solve(-ev.residual, slot=slot)
             self.n_iterations += 1
             alpha, accepted, evt, rnt = 1.0, False, None, np.inf
             if fresh and s.line_search == "projected" and np.all(np.isfinite(dz)):
@@ -575,7 +594,11 @@ class _Newton:
                 # wandering attempt) or with a smaller increment
                 word = "diverging" if wandering else _STALLED
                 return relaxed(it, f"{word} (scaled residual {history[0]:.2e} -> {rn:.2e})")
-            refresh = (not modified) or contraction > s.refresh_ratio or alpha < 1.0
+            if modified:
+                refresh = contraction > s.refresh_ratio or alpha < 1.0
+            else:  # a chord step next when close enough, unless the last one contracted poorly
+                refresh = not (s.chord_below is not None and rn < s.chord_below
+                               and (fresh or contraction <= s.refresh_ratio))
         return relaxed(max_its, "no convergence in max_newton_iterations")
 
 
@@ -892,7 +915,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    tangent_assembly_s=newton.tangent_time_s, n_tangent_assembly=newton.n_tangent,
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
-                   n_anchor_reuses=newton.n_anchor_reuses,
+                   n_anchor_reuses=newton.n_anchor_reuses, n_chord_iterations=newton.n_chord,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
                    n_relaxed_steps=newton.n_relaxed, n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)
