@@ -6,11 +6,16 @@ process, and the ratio (time per Newton iteration) / (one factorisation). Each p
 runs in its own process so that the peak memory is its own. Not a test: it measures.
 
     python bench/bench_fe.py [--presets coarse library] [--thickness 2.9] [--max-dv DV]
+                             [--set NAME=VALUE ...]
+
+``--set`` overrides an `InflationSettings` field (a Python literal), for A/B runs of one
+setting in the same spell of the machine, e.g. ``--set chord_below=None``.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import resource
@@ -19,7 +24,7 @@ import sys
 import time
 
 
-def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str) -> dict:
+def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, overrides: dict) -> dict:
     from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.meshing import actuator_mesh
@@ -28,7 +33,7 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str) 
     t0 = time.perf_counter()
     tagged = actuator_mesh(thickness_mm, preset=preset, half=True)
     t_mesh = time.perf_counter() - t0
-    kw = dict(volume_scale_m3=V0_M3, newton=newton)
+    kw = dict(volume_scale_m3=V0_M3, newton=newton, **overrides)
     if max_dv is not None:
         kw["max_volume_change"] = max_dv
     r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, InflationSettings(**kw))
@@ -43,7 +48,7 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str) 
     return dict(preset=preset, thickness_mm=thickness_mm, dofs=r.n_dofs, elements=int(tagged.mesh.nelements),
                 mesh_s=t_mesh, tangent_assembly_s=tangent, residual_assembly_s=residual, factor_s=factor,
                 solve_s=tm["solve_s"] / max(tm["n_solve"], 1), steps=steps, its_per_step=its / steps,
-                factors_per_step=tm["n_factor"] / steps, curve_s=r.wall_time_s, per_iteration_s=per_it,
+                factors_per_step=tm["n_factor"] / steps, chord_its=tm.get("n_chord_iterations", 0), curve_s=r.wall_time_s, per_iteration_s=per_it,
                 ratio=per_it / factor, full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
                 peak_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 stop=r.stop_reason, dV_end=float(r.volume_change_m3[-1] / V0_M3),
@@ -56,15 +61,34 @@ def main(argv=None) -> int:
     ap.add_argument("--thickness", type=float, default=2.9, help="top-layer thickness [mm]")
     ap.add_argument("--max-dv", type=float, default=None, help="largest dv/v0 (default: the solver's)")
     ap.add_argument("--newton", default="full", choices=["full", "modified"])
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override an InflationSettings field (Python literal); repeatable")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        try:
+            overrides[name] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            sep = ""
+        if not sep:
+            ap.error(f"--set: expected NAME=VALUE with a Python literal, got {item!r}")
+    from dataclasses import fields
+
+    from actuator_fe.solver import InflationSettings
+    known = {f.name for f in fields(InflationSettings)}
+    for name in overrides:
+        if name not in known:
+            ap.error(f"--set: {name!r} is not an InflationSettings field")
     if args.worker:
-        print(json.dumps(worker(args.presets[0], args.thickness, args.max_dv, args.newton)))
+        print(json.dumps(worker(args.presets[0], args.thickness, args.max_dv, args.newton, overrides)))
         return 0
     rows = []
     for preset in args.presets:
         cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--presets", preset,
                "--thickness", str(args.thickness), "--newton", args.newton]
+        cmd += [f"--set={item}" for item in args.set]
         if args.max_dv is not None:
             cmd += ["--max-dv", str(args.max_dv)]
         out = subprocess.run(cmd, capture_output=True, text=True)
@@ -75,12 +99,13 @@ def main(argv=None) -> int:
         print(f"{preset}: done in {rows[-1]['curve_s']:.1f} s", file=sys.stderr)
     cols = [("preset", "{:>8}"), ("dofs", "{:>7d}"), ("tangent_assembly_s", "{:>8.3f}"),
             ("residual_assembly_s", "{:>8.3f}"), ("factor_s", "{:>7.3f}"), ("solve_s", "{:>7.3f}"),
-            ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"),
+            ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"), ("chord_its", "{:>5d}"),
             ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
             ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
-    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st",
+    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord",
              "curve[s]", "peak[MB]", "ratio", "fullN", "stop", "dV_end", "K_end"]
     print(f"FE benchmark, t = {args.thickness} mm, half model, Newton '{args.newton}', "
+          f"settings {overrides or 'default'}, "
           f"{os.cpu_count()} CPUs; ratio = (time per Newton iteration) / (one factorisation)")
     print(" ".join(f"{h:>{len(fmt.format(rows[0][c]) if rows else h)}}" for h, (c, fmt) in zip(heads, cols)))
     for row in rows:

@@ -86,7 +86,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(rescue_line_searches=("residual", "exact")),
                                  dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
                                  dict(retry_after_stall=1), dict(pseudo_transient_increments=(0.1, 0.0)),
-                                 dict(pseudo_transient_damping=0.0)])
+                                 dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
+                                 dict(chord_below=1.0)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -249,3 +250,22 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     np.testing.assert_allclose(second[4], plain[4], rtol=1e-6, atol=1e-9 * plain[4][0])
     np.testing.assert_allclose(second[1], plain[1], rtol=0, atol=1e-9 * np.max(np.abs(plain[1])))
     assert anchored.solver.n_factor - n_factor == fresh.solver.n_factor - 1
+
+
+def test_chord_steps_reach_the_same_states_with_fewer_factorisations(half_t4):
+    """Full Newton's last iterations on the attempt's latest factors (``chord_below``,
+    the default) converge to the same states as fresh tangents throughout."""
+    fresh = _run("actuator_t4.0_half_coarse", 0.6, chord_below=None)
+    chord = half_t4
+    assert chord.settings["chord_below"] == InflationSettings().chord_below
+    assert fresh.timings["n_chord_iterations"] == 0 < chord.timings["n_chord_iterations"]
+    assert chord.timings["n_factor"] < fresh.timings["n_factor"]
+    assert np.all(chord.residual_norms[1:] < InflationSettings().residual_tol)
+    np.testing.assert_allclose(chord.volume_change_m3, fresh.volume_change_m3)
+    # both converged to the scaled residual 1e-6: the states agree to that level
+    np.testing.assert_allclose(chord.pressure_Pa, fresh.pressure_Pa, rtol=1e-5)
+    np.testing.assert_allclose(chord.curvature_per_m, fresh.curvature_per_m, rtol=1e-5, atol=1e-9)
+    print(f"\nchord steps: {chord.timings['n_factor']} against {fresh.timings['n_factor']} factorisations, "
+          f"{chord.timings['newton_iterations']} against {fresh.timings['newton_iterations']} iterations, "
+          f"{chord.timings['n_chord_iterations']} chord iterations")
+    assert "chord_below" not in InflationSettings(chord_below=None).parameters()
