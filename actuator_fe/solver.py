@@ -351,7 +351,8 @@ class InflationResult:
     volume_scale_m3 : float
         The volume normalisation used [m^3].
     timings : dict
-        Accumulated wall times [s] ('assembly', 'factor', 'solve') and counts.
+        Accumulated wall times [s] ('assembly', 'factor', 'solve') and counts
+        (iterations, factorisations, chord iterations, anchor reuses, rescued steps).
     settings : dict
         The `InflationSettings`, as a dict.
     """
@@ -507,11 +508,12 @@ class _Newton:
 
         Full Newton assembles and factors the tangent at every iteration, except the
         first of an attempt from the anchor state (`anchor_at`), whose kept factors are
-        that state's. Modified
-        Newton keeps the last factors (also across steps) while the scaled residual
-        contracts by at least ``refresh_ratio`` per iteration, and refreshes them
-        otherwise (a re-solve costs a few percent of a factorisation, FE-NOTES.md).
-        Trial states of the line search need only the residual. ``settings``
+        that state's, and the chord steps below ``chord_below``, which solve with the
+        attempt's latest factors (either set). Modified Newton keeps the last factors
+        (also across steps) while the scaled residual contracts by at least
+        ``refresh_ratio`` per iteration, and refreshes them otherwise (a re-solve costs
+        a few percent of a factorisation, FE-NOTES.md). Trial states of the line search
+        need only the residual. ``settings``
         overrides the solver's own for this attempt (the rescue's persistent ones).
         """
         s, pb = settings or self.s, self.pb
@@ -549,8 +551,8 @@ class _Newton:
                     self.have_factors = False
                     return False, z, ev, it, history, f"factorisation failed: {exc}"
                 self.have_factors, fresh, slot = True, True, 0
-            else:
-                self.n_chord += not modified
+            elif not modified:  # a chord step
+                self.n_chord += 1
             dz = self.solver.solve(-ev.residual, slot=slot)
             self.n_iterations += 1
             alpha, accepted, evt, rnt = 1.0, False, None, np.inf

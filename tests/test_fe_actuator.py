@@ -238,7 +238,7 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     anchored = _Newton(pb, s, SymmetricSolver())
     anchored.anchor_at(z0)
     first = anchored.run(z0, v0 + 0.05 * V0_M3 / 2, v0)
-    n_factor = anchored.solver.n_factor
+    n_factor, n_chord = anchored.solver.n_factor, anchored.n_chord
     second = anchored.run(z0, v0 + 0.02 * V0_M3 / 2, v0)
     assert anchored.n_anchor_reuses == 1 and first[0] and second[0]
     fresh = _Newton(pb, s, SymmetricSolver())
@@ -250,6 +250,8 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     np.testing.assert_allclose(second[4], plain[4], rtol=1e-6, atol=1e-9 * plain[4][0])
     np.testing.assert_allclose(second[1], plain[1], rtol=0, atol=1e-9 * np.max(np.abs(plain[1])))
     assert anchored.solver.n_factor - n_factor == fresh.solver.n_factor - 1
+    # its chord step after the anchored first iteration solves with the anchor's factor set
+    assert anchored.n_chord - n_chord == fresh.n_chord >= 1
 
 
 def test_chord_steps_reach_the_same_states_with_fewer_factorisations(half_t4):
