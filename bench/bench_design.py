@@ -45,6 +45,8 @@ def main(argv=None) -> int:
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--max-generations", type=int, default=None)
     ap.add_argument("--restarts", type=int, default=None)
+    ap.add_argument("--tube-law", default=None, choices=["minor-loss", "minor-loss-printed", "poiseuille"],
+                    help="physical tube law of every run and of the paper's designs (default: the target's)")
     ap.add_argument("--recovery", type=int, default=0, metavar="N",
                     help="also N recovery runs: a random feasible design of fig5a's four actuators "
                          "is simulated, its peaks become the target, and the designer must find it")
@@ -76,6 +78,8 @@ def main(argv=None) -> int:
         for mode, xi_map in [(m, x) for m in (args.modes or [base.mode]) for x in (args.maps or [base.xi_map])]:
             for seed in (args.seeds or [base.seed]):
                 changes = {"xi_map": xi_map, "seed": seed, "mode": mode}
+                if args.tube_law:
+                    changes["tube_law"] = args.tube_law
                 if args.population:
                     changes["population"] = args.population
                 if args.max_generations:
@@ -105,7 +109,7 @@ def main(argv=None) -> int:
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
                   f"(CPU {np.mean([r[4].converged_cpu_s for r in sel]):.1f} s), "
                   f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
-    _paper_designs(interp, args.targets)
+    _paper_designs(interp, args.targets, args.tube_law)
     if args.recovery:
         _recovery(interp, args)
     if tmp is not None:
@@ -113,8 +117,9 @@ def main(argv=None) -> int:
     return 0
 
 
-def _paper_designs(interp, names):
-    """Z of the paper's own designs on this library (lengths with the minor-loss law)."""
+def _paper_designs(interp, names, tube_law=None):
+    """Z of the paper's own designs on this library (lengths with the target's physical
+    tube law, or ``tube_law``)."""
     from actuator_fe.constants import G_PA
     from design.evaluate import build_problem
     from design.solve import analyse
@@ -124,10 +129,11 @@ def _paper_designs(interp, names):
     rows = [n for n in names if n in PAPER_DESIGNS]
     if not rows:
         return
-    print("\nthe paper's published designs simulated on this library (minor-loss law):")
+    print(f"\nthe paper's published designs simulated on this library ({tube_law or 'the target law'}):")
     for name in rows:
         L_cm, p_kPa, t_s = PAPER_DESIGNS[name]
-        problem = build_problem(load_target(name).replace(mode="physical"), interp)
+        target = load_target(name)
+        problem = build_problem(target.replace(mode="physical", tube_law=tube_law or target.tube_law), interp)
         x = problem.space.to_unit({"length_cm": [L_cm], "P_input": [[p_kPa * 1e3 / G_PA]],
                                    "T_input": [[t_s / T_MAX_S]]})[0]
         d = analyse(problem, x)

@@ -234,7 +234,7 @@ def simulate(problem: Problem, cand: Candidates, *, tube_law: str | None = None,
 
     Parameters
     ----------
-    tube_law : {'xi', 'minor-loss', 'poiseuille'}, optional
+    tube_law : {'xi', 'minor-loss', 'minor-loss-printed', 'poiseuille'}, optional
         Default: 'xi' in paper mode, the target's physical law in physical mode.
     length_m : ndarray, shape (n, n_tube), optional
         Tube lengths to use with a physical law instead of ``cand.length_m`` (the

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from network.fluid import flow_scale_m3_s
-from network.tube_laws import (PAPER_MINOR_LOSSES, effective_conductance, length_for_xi,
+from network.tube_laws import (MINOR_LOSS_LAWS, effective_conductance, length_for_xi, losses_for_law,
                                  tube_coefficients)
 
 __all__ = ["flow_scale_m3_s", "length_from_xi", "mean_flow_m3_s", "peak_flow_m3_s", "xi_at_flow"]
@@ -50,7 +50,7 @@ def length_from_xi(xi, radius_m, peak_flow, *, law: str = "minor-loss") -> np.nd
         Tube radii [m].
     peak_flow : ndarray, broadcastable to xi
         Flow at which xi must hold [m^3/s].
-    law : {'minor-loss', 'poiseuille'}
+    law : {'minor-loss', 'minor-loss-printed', 'poiseuille'}
         'poiseuille' ignores the minor losses (L = C R^4 / xi).
 
     Returns
@@ -58,10 +58,9 @@ def length_from_xi(xi, radius_m, peak_flow, *, law: str = "minor-loss") -> np.nd
     ndarray, shape of xi
         Length L [m]; <= 0 where the minor losses alone exceed the resistance.
     """
-    if law not in ("minor-loss", "poiseuille"):
-        raise ValueError(f"law must be 'minor-loss' or 'poiseuille', got {law!r}")
-    losses = PAPER_MINOR_LOSSES if law == "minor-loss" else None
-    return length_for_xi(xi, radius_m, peak_flow, losses=losses)
+    if law not in (*MINOR_LOSS_LAWS, "poiseuille"):
+        raise ValueError(f"law must be one of {(*MINOR_LOSS_LAWS, 'poiseuille')}, got {law!r}")
+    return length_for_xi(xi, radius_m, peak_flow, losses=losses_for_law(law))
 
 
 def xi_at_flow(length_m, radius_m, flow_m3_s, *, law: str = "minor-loss") -> np.ndarray:
@@ -71,7 +70,7 @@ def xi_at_flow(length_m, radius_m, flow_m3_s, *, law: str = "minor-loss") -> np.
     ----------
     length_m, radius_m, flow_m3_s : ndarray, broadcast together
         Tube length L [m], radius R [m], flow q [m^3/s].
-    law : {'minor-loss', 'poiseuille'}
+    law : {'minor-loss', 'minor-loss-printed', 'poiseuille'}
 
     Returns
     -------

@@ -16,7 +16,7 @@ search settings. One response per file, or two for the multi-objective problem::
     sigma0 = 0.4
     restarts = 2              # fresh CMA-ES starts after an early stop, same budget
     mode = "paper"            # or "physical": the variables are tube lengths
-    tube_law = "minor-loss"   # physical law ("minor-loss" or "poiseuille")
+    tube_law = "minor-loss"   # physical law ("minor-loss", "minor-loss-printed" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
     xi_map = "log"            # or "linear" (the paper's)
     [bounds]                  # any of: xi, thickness_mm, P_input, T_input, length_cm
@@ -53,7 +53,7 @@ from design.scaling import (LENGTH_BOUNDS_CM, MAP_KINDS, P_INPUT_BOUNDS, T_INPUT
 #: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
 DEFAULT_TUBE_RADIUS_MM = 0.381
 MODES = ("paper", "physical")
-PHYSICAL_LAWS = ("minor-loss", "poiseuille")
+PHYSICAL_LAWS = ("minor-loss", "minor-loss-printed", "poiseuille")
 #: Default stop: at most this many generations.
 DEFAULT_MAX_GENERATIONS = 200
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
@@ -140,9 +140,10 @@ class Target:
     mode : {'paper', 'physical'}
         'paper': variables xi (constant tube resistance, tube law 'xi'); 'physical':
         variables tube lengths, simulated with ``tube_law``.
-    tube_law : {'minor-loss', 'poiseuille'}
+    tube_law : {'minor-loss', 'minor-loss-printed', 'poiseuille'}
         Physical tube law (the optimisation law in physical mode, the re-simulation law
-        in paper mode).
+        in paper mode); 'minor-loss-printed' is the paper's Eq. S21 as printed (R for D,
+        `network.tube_laws`).
     tube_radius_mm : ndarray, shape (n_tube,)
         Tube inner radii [mm].
     xi_map : {'log', 'linear'}

@@ -150,8 +150,8 @@ def simulate_batch(curves, topology: Topology, *, conductance=None, tube_length_
     conductance : array_like, shape (n_sys, n_tube), optional
         Normalised xi per tube, for ``tube_law="xi"``.
     tube_length_m, tube_radius_m : array_like, shape (n_sys, n_tube), optional
-        Tube length and radius [m] for ``"poiseuille"`` and ``"minor-loss"``.
-    tube_law : {"xi", "poiseuille", "minor-loss"}
+        Tube length and radius [m] for ``"poiseuille"`` and the minor-loss laws.
+    tube_law : {"xi", "poiseuille", "minor-loss", "minor-loss-printed"}
     schedule : PulseSchedule
         n_sys systems (or 1, shared).
     t_end : float

@@ -80,9 +80,9 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
     conductance : array_like, shape (n_tube,), optional
         Normalised xi per tube for ``tube_law="xi"``.
     tube_length_m, tube_radius_m : array_like, shape (n_tube,), optional
-        Tube length and radius [m] (``"poiseuille"``, ``"minor-loss"``; the radius is
+        Tube length and radius [m] (``"poiseuille"`` and the minor-loss laws; the radius is
         also needed with ``inertia=True``).
-    tube_law : {"xi", "poiseuille", "minor-loss"}
+    tube_law : {"xi", "poiseuille", "minor-loss", "minor-loss-printed"}
     schedule : PulseSchedule
         One system.
     t_end : float

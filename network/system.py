@@ -35,7 +35,7 @@ class System:
     thickness_m : ndarray, shape (n_act,)
         Top-layer thickness of every actuator [m].
     tube_law : tuple of str, length n_tube
-        Law of every tube ("xi", "poiseuille" or "minor-loss").
+        Law of every tube ("xi", "poiseuille", "minor-loss" or "minor-loss-printed").
     tube_xi : ndarray, shape (n_tube,)
         Given conductance xi [-] (NaN where the law is not "xi").
     tube_length_m, tube_radius_m : ndarray, shape (n_tube,)

@@ -6,8 +6,8 @@ normalised pressure difference ``dP = P_from - P_to``::
     Q = 2 xi0 dP / (1 + sqrt(1 + 4 beta xi0 |dP|))
 
 which is the root of ``beta |Q|^2 + |Q| = xi0 |dP|``, i.e. of ``Q = xi(Q) dP`` with the
-flow-dependent resistance ``xi(Q) = xi0 / (1 + beta |Q|)``. The three laws differ only in
-the pair ``(xi0, beta)``:
+flow-dependent resistance ``xi(Q) = xi0 / (1 + beta |Q|)``. The laws differ only in the
+pair ``(xi0, beta)``:
 
 ``"xi"``
     the given xi (the paper's optimisation variable), ``beta = 0``.
@@ -20,6 +20,10 @@ the pair ``(xi0, beta)``:
     ``c = (Rt/R)^4 - 1``, ``L_eq = L + 5 c R + a |q|`` with
     ``a = (K1 + 1.2 c + K3 + K4 + K5) rho / (16 pi mu)``: affine in ``|q|``, hence the
     quadratic and its exact root. No inner iteration.
+``"minor-loss-printed"``
+    the same with ``L_eq = L + R sum(K) / f_D``, the paper's Eqs. S20-S21 as printed (R
+    where the standard form has D = 2R): every minor loss counts half. SPEC.md section 5
+    chose the standard form; this law is there to compare with the paper's designs.
 
 The slope is ``dQ/d(dP) = xi0 / sqrt(1 + 4 beta xi0 |dP|)``, continuous at ``dP = 0``.
 """
@@ -27,13 +31,15 @@ The slope is ``dQ/d(dP) = xi0 / sqrt(1 + 4 beta xi0 |dP|)``, continuous at ``dP 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .fluid import AIR, T_MAX_S, Fluid, flow_scale_m3_s, xi_coefficient
 
-TUBE_LAWS = ("xi", "poiseuille", "minor-loss")
+TUBE_LAWS = ("xi", "poiseuille", "minor-loss", "minor-loss-printed")
+#: The laws with minor losses, and the factor on D = 2R in their equivalent length.
+MINOR_LOSS_LAWS = {"minor-loss": 1.0, "minor-loss-printed": 0.5}
 
 #: Laminar limit of the Reynolds number in a pipe.
 LAMINAR_REYNOLDS_LIMIT = 2300.0
@@ -119,6 +125,19 @@ class MinorLosses:
 
 #: The minor losses of the paper's tubes.
 PAPER_MINOR_LOSSES = MinorLosses()
+
+
+def losses_for_law(tube_law: str, losses: MinorLosses = PAPER_MINOR_LOSSES) -> MinorLosses | None:
+    """The minor losses that ``tube_law`` applies: ``losses`` for ``"minor-loss"``, every
+    coefficient halved for ``"minor-loss-printed"`` (R sum(K) / f_D is half of D sum(K) /
+    f_D, the 160/Re part of K2 included), None for the laws without minor losses."""
+    factor = MINOR_LOSS_LAWS.get(tube_law)
+    if factor is None:
+        return None
+    if factor == 1.0:
+        return losses
+    return replace(losses, **{key: factor * getattr(losses, key) for key in (
+        "entrance", "contraction_turbulent", "contraction_laminar", "expansion", "exit", "bend")})
 
 
 def reynolds_number(flow_m3_s, radius_m, fluid: Fluid = AIR):
@@ -235,14 +254,15 @@ def tube_coefficients(tube_law: str, *, conductance=None, length_m=None, radius_
 
     Parameters
     ----------
-    tube_law : {"xi", "poiseuille", "minor-loss"}
+    tube_law : {"xi", "poiseuille", "minor-loss", "minor-loss-printed"}
         Which law.
     conductance : array_like, optional
         xi [-] for ``"xi"``.
     length_m, radius_m : array_like, optional
-        Tube length L and radius R [m] for ``"poiseuille"`` and ``"minor-loss"``.
+        Tube length L and radius R [m] for ``"poiseuille"`` and the minor-loss laws.
     fluid, t_max_s, losses
-        Fluid, response time [s] and minor-loss coefficients.
+        Fluid, response time [s] and minor-loss coefficients (of the standard form;
+        ``"minor-loss-printed"`` halves them, `losses_for_law`).
 
     Returns
     -------
@@ -267,7 +287,7 @@ def tube_coefficients(tube_law: str, *, conductance=None, length_m=None, radius_
     if tube_law == "poiseuille":
         xi0 = coefficient * radius**4 / length
         return xi0, np.zeros_like(xi0)
-    offset, slope = _equivalent_length_terms(radius, fluid, losses)
+    offset, slope = _equivalent_length_terms(radius, fluid, losses_for_law(tube_law, losses))
     l0 = length + offset
     xi0 = coefficient * radius**4 / l0
     beta = slope * flow_scale_m3_s(t_max_s) / l0

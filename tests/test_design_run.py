@@ -187,3 +187,25 @@ def test_physical_mode_and_free_thickness_run(tmp_path, library, extra, toml):
     else:
         assert all(1.5 <= t <= 4.0 for t in rec["thickness_mm"])
         assert rec["optimiser"]["labels"][2:4] == ["thickness_mm_1", "thickness_mm_2"]
+
+
+def test_printed_minor_loss_law_designs_and_round_trips(tmp_path, library):
+    """tube_law = "minor-loss-printed" (the paper's Eq. S21 as printed) is optimised,
+    recorded, and reproduced by the network from system.toml."""
+    from design.__main__ import main
+    from network.__main__ import main as network_main
+
+    target = tmp_path / "t.toml"
+    target.write_text('name = "t"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
+                      'mode = "physical"\ntube_law = "minor-loss-printed"\npopulation = 8\nmax_generations = 3\n'
+                      '[bounds]\nP_input = [0.0, 3.0]\n')
+    out = tmp_path / "o"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"]) == 0
+    rec = json.loads((out / "design.json").read_text())
+    assert rec["tube_law_optimised"] == "minor-loss-printed"
+    assert 'tube_law = "minor-loss-printed"' in (out / "system.toml").read_text()
+    assert network_main(["simulate", str(out / "system.toml"), "--out", str(tmp_path / "net")]) == 0
+    net = json.loads((tmp_path / "net" / "response.json").read_text())
+    for a, b in zip(rec["actuators"], net["actuators"]):
+        assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
+        assert b["T_at_max"] == pytest.approx(a["T_at_max"], abs=1e-3)

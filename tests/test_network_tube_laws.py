@@ -93,3 +93,33 @@ def test_reynolds_number():
 def test_bad_tube_parameters_raise(kwargs):
     with pytest.raises(TubeLawError):
         tube_coefficients(**kwargs)
+
+
+def test_printed_minor_loss_law_counts_every_minor_loss_half():
+    """'minor-loss-printed' (the paper's Eq. S21 as printed, R for D): its minor-loss
+    length R sum(K) / f_D is half the standard one at every flow, from the explicit sum
+    of the five K-values, and the Poiseuille part is the same."""
+    from network.tube_laws import losses_for_law
+
+    rng = np.random.default_rng(11)
+    radius = rng.uniform(0.1e-3, 0.79e-3, 60)
+    length = rng.uniform(0.01, 1.0, 60)
+    q = 10 ** rng.uniform(-9, -4.5, 60)
+    Q = q / flow_scale_m3_s(T_MAX_S)
+    xi = {}
+    for law in ("poiseuille", "minor-loss", "minor-loss-printed"):
+        xi0, beta = tube_coefficients(law, length_m=length, radius_m=radius)
+        xi[law] = xi0 / (1 + beta * Q)  # the resistance at this flow
+    l_eq = {law: xi_coefficient() * radius**4 / x for law, x in xi.items()}
+    np.testing.assert_allclose(l_eq["poiseuille"], length, rtol=1e-12)
+    # D sum(K) / f_D from the five K-values at this Reynolds number
+    re = reynolds_number(q, radius)
+    minor = 2 * radius * PAPER_MINOR_LOSSES.coefficients(radius, re).sum(axis=-1) * re / 64
+    np.testing.assert_allclose(l_eq["minor-loss"] - length, minor, rtol=1e-10)
+    np.testing.assert_allclose(l_eq["minor-loss-printed"] - length, 0.5 * minor, rtol=1e-10)
+    assert losses_for_law("minor-loss") is PAPER_MINOR_LOSSES
+    assert losses_for_law("poiseuille") is None and losses_for_law("xi") is None
+    # the inverse used to recover lengths
+    printed = losses_for_law("minor-loss-printed")
+    np.testing.assert_allclose(length_for_xi(xi["minor-loss-printed"], radius, q, losses=printed), length,
+                               rtol=1e-10)
