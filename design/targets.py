@@ -142,7 +142,7 @@ class Target:
         variables tube lengths, simulated with ``tube_law``.
     tube_law : {'minor-loss', 'minor-loss-printed', 'poiseuille'}
         Physical tube law (the optimisation law in physical mode, the re-simulation law
-        in paper mode); 'minor-loss-printed' is the paper's Eq. S21 as printed (R for D,
+        in paper mode); 'minor-loss-printed' is the paper's Eq. S20 as printed (R for D,
         `network.tube_laws`).
     tube_radius_mm : ndarray, shape (n_tube,)
         Tube inner radii [mm].

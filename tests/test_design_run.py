@@ -190,7 +190,7 @@ def test_physical_mode_and_free_thickness_run(tmp_path, library, extra, toml):
 
 
 def test_printed_minor_loss_law_designs_and_round_trips(tmp_path, library):
-    """tube_law = "minor-loss-printed" (the paper's Eq. S21 as printed) is optimised,
+    """tube_law = "minor-loss-printed" (the paper's Eq. S20 as printed) is optimised,
     recorded, and reproduced by the network from system.toml."""
     from design.__main__ import main
     from network.__main__ import main as network_main

@@ -96,7 +96,7 @@ def test_bad_tube_parameters_raise(kwargs):
 
 
 def test_printed_minor_loss_law_counts_every_minor_loss_half():
-    """'minor-loss-printed' (the paper's Eq. S21 as printed, R for D): its minor-loss
+    """'minor-loss-printed' (the paper's Eq. S20 as printed, R for D): its minor-loss
     length R sum(K) / f_D is half the standard one at every flow, from the explicit sum
     of the five K-values, and the Poiseuille part is the same."""
     from network.tube_laws import losses_for_law
