@@ -12,7 +12,8 @@ Two orders:
 
 The expected times come from an earlier build's library file (`expected_task_times`):
 each curve's recorded ``wall_time_s``, interpolated linearly in t, used only when that
-file was built from the same source on the same mesh preset. Pure functions, except for reading that file.
+file was built from the same source on the same mesh preset. Pure functions, except
+for reading that file.
 """
 
 from __future__ import annotations

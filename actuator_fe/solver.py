@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -375,6 +375,26 @@ class InflationResult:
     volume_scale_m3: float
     timings: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
+
+
+def parse_overrides(items) -> dict:
+    """``InflationSettings`` overrides from ``NAME=VALUE`` strings (VALUE a Python
+    literal), for the benchmarks' command lines; ValueError names a bad item."""
+    import ast
+
+    known = {f.name for f in fields(InflationSettings)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            out[name] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            sep = ""
+        if not sep:
+            raise ValueError(f"expected NAME=VALUE with a Python literal, got {item!r}")
+        if name not in known:
+            raise ValueError(f"{name!r} is not an InflationSettings field")
+    return out
 
 
 def volume_factor_of(problem: MixedProblem) -> int:

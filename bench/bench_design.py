@@ -45,7 +45,9 @@ def main(argv=None) -> int:
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--max-generations", type=int, default=None)
     ap.add_argument("--restarts", type=int, default=None)
-    ap.add_argument("--tube-law", default=None, choices=["minor-loss", "minor-loss-printed", "poiseuille"],
+    from network.tube_laws import PHYSICAL_LAWS
+
+    ap.add_argument("--tube-law", default=None, choices=PHYSICAL_LAWS,
                     help="physical tube law of every run and of the paper's designs (default: the target's)")
     ap.add_argument("--recovery", type=int, default=0, metavar="N",
                     help="also N recovery runs: a random feasible design of fig5a's four actuators "

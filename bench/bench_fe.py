@@ -15,7 +15,6 @@ setting in the same spell of the machine, e.g. ``--set chord_below=None``.
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import os
 import resource
@@ -48,7 +47,8 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, 
     return dict(preset=preset, thickness_mm=thickness_mm, dofs=r.n_dofs, elements=int(tagged.mesh.nelements),
                 mesh_s=t_mesh, tangent_assembly_s=tangent, residual_assembly_s=residual, factor_s=factor,
                 solve_s=tm["solve_s"] / max(tm["n_solve"], 1), steps=steps, its_per_step=its / steps,
-                factors_per_step=tm["n_factor"] / steps, chord_its=tm.get("n_chord_iterations", 0), curve_s=r.wall_time_s, per_iteration_s=per_it,
+                factors_per_step=tm["n_factor"] / steps, chord_its=tm.get("n_chord_iterations", 0),
+                curve_s=r.wall_time_s, per_iteration_s=per_it,
                 ratio=per_it / factor, full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
                 peak_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 stop=r.stop_reason, dV_end=float(r.volume_change_m3[-1] / V0_M3),
@@ -65,22 +65,11 @@ def main(argv=None) -> int:
                     help="override an InflationSettings field (Python literal); repeatable")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    overrides = {}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        try:
-            overrides[name] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            sep = ""
-        if not sep:
-            ap.error(f"--set: expected NAME=VALUE with a Python literal, got {item!r}")
-    from dataclasses import fields
-
-    from actuator_fe.solver import InflationSettings
-    known = {f.name for f in fields(InflationSettings)}
-    for name in overrides:
-        if name not in known:
-            ap.error(f"--set: {name!r} is not an InflationSettings field")
+    from actuator_fe.solver import parse_overrides
+    try:
+        overrides = parse_overrides(args.set)
+    except ValueError as exc:
+        ap.error(f"--set: {exc}")
     if args.worker:
         print(json.dumps(worker(args.presets[0], args.thickness, args.max_dv, args.newton, overrides)))
         return 0
@@ -99,7 +88,8 @@ def main(argv=None) -> int:
         print(f"{preset}: done in {rows[-1]['curve_s']:.1f} s", file=sys.stderr)
     cols = [("preset", "{:>8}"), ("dofs", "{:>7d}"), ("tangent_assembly_s", "{:>8.3f}"),
             ("residual_assembly_s", "{:>8.3f}"), ("factor_s", "{:>7.3f}"), ("solve_s", "{:>7.3f}"),
-            ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"), ("chord_its", "{:>5d}"),
+            ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"),
+            ("chord_its", "{:>5d}"),
             ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
             ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
     heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord",

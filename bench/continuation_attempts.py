@@ -11,7 +11,6 @@ Settings of `InflationSettings` are given as ``name=value`` (Python literals).
 from __future__ import annotations
 
 import argparse
-import ast
 import os
 import sys
 import time
@@ -27,14 +26,14 @@ def main(argv=None) -> int:
     ap.add_argument("--histories", action="store_true",
                     help="with --attempts: also each rescue attempt's scaled residual history")
     args = ap.parse_args(argv)
-    overrides = {}
-    for item in args.settings:
-        name, _, value = item.partition("=")
-        overrides[name] = ast.literal_eval(value)
 
     from actuator_fe import build
     build.limit_threads(args.threads)
     from actuator_fe import solver as S
+    try:
+        overrides = S.parse_overrides(args.settings)
+    except ValueError as exc:
+        ap.error(str(exc))
     from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.meshing import actuator_mesh

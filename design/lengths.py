@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from network.fluid import flow_scale_m3_s
-from network.tube_laws import (MINOR_LOSS_LAWS, effective_conductance, length_for_xi, losses_for_law,
+from network.tube_laws import (PHYSICAL_LAWS, effective_conductance, length_for_xi, losses_for_law,
                                  tube_coefficients)
 
 __all__ = ["flow_scale_m3_s", "length_from_xi", "mean_flow_m3_s", "peak_flow_m3_s", "xi_at_flow"]
@@ -58,8 +58,8 @@ def length_from_xi(xi, radius_m, peak_flow, *, law: str = "minor-loss") -> np.nd
     ndarray, shape of xi
         Length L [m]; <= 0 where the minor losses alone exceed the resistance.
     """
-    if law not in (*MINOR_LOSS_LAWS, "poiseuille"):
-        raise ValueError(f"law must be one of {(*MINOR_LOSS_LAWS, 'poiseuille')}, got {law!r}")
+    if law not in PHYSICAL_LAWS:
+        raise ValueError(f"law must be one of {PHYSICAL_LAWS}, got {law!r}")
     return length_for_xi(xi, radius_m, peak_flow, losses=losses_for_law(law))
 
 

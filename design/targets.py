@@ -49,11 +49,11 @@ import numpy as np
 
 from design.scaling import (LENGTH_BOUNDS_CM, MAP_KINDS, P_INPUT_BOUNDS, T_INPUT_BOUNDS,
                             THICKNESS_BOUNDS_MM, XI_BOUNDS, ScalingError, VariableMap)
+from network.tube_laws import PHYSICAL_LAWS
 
 #: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
 DEFAULT_TUBE_RADIUS_MM = 0.381
 MODES = ("paper", "physical")
-PHYSICAL_LAWS = ("minor-loss", "minor-loss-printed", "poiseuille")
 #: Default stop: at most this many generations.
 DEFAULT_MAX_GENERATIONS = 200
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;

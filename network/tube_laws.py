@@ -40,6 +40,8 @@ from .fluid import AIR, T_MAX_S, Fluid, flow_scale_m3_s, xi_coefficient
 TUBE_LAWS = ("xi", "poiseuille", "minor-loss", "minor-loss-printed")
 #: The laws with minor losses, and the factor on D = 2R in their equivalent length.
 MINOR_LOSS_LAWS = {"minor-loss": 1.0, "minor-loss-printed": 0.5}
+#: The laws of real tubes (length and radius), as opposed to a given xi.
+PHYSICAL_LAWS = (*MINOR_LOSS_LAWS, "poiseuille")
 
 #: Laminar limit of the Reynolds number in a pipe.
 LAMINAR_REYNOLDS_LIMIT = 2300.0

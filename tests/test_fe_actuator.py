@@ -271,3 +271,14 @@ def test_chord_steps_reach_the_same_states_with_fewer_factorisations(half_t4):
           f"{chord.timings['newton_iterations']} against {fresh.timings['newton_iterations']} iterations, "
           f"{chord.timings['n_chord_iterations']} chord iterations")
     assert "chord_below" not in InflationSettings(chord_below=None).parameters()
+
+
+def test_benchmark_setting_overrides_are_parsed_and_checked():
+    from actuator_fe.solver import parse_overrides
+
+    assert parse_overrides(["chord_below=None", "max_increment=0.4"]) == {"chord_below": None,
+                                                                           "max_increment": 0.4}
+    for bad, word in (("chord_below", "NAME=VALUE"), ("chord_below=foo", "NAME=VALUE"),
+                      ("chordbelow=1e-4", "chordbelow")):
+        with pytest.raises(ValueError, match=word):
+            parse_overrides([bad])
