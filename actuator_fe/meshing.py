@@ -310,6 +310,13 @@ class MeshPreset:
         that thickness (with these sizes) and map its nodes onto the requested one
         (`actuator_fe.geometry.morph_points`), so that all thicknesses share one
         topology and the response varies smoothly with t.
+    ceiling_edge_size_m : float or None
+        Size on the chambers' ceiling edges, the lines along which the top layer
+        hinges on the walls and the stretch concentrates (re-entrant edges of the
+        cavity); growing linearly to ``size_m`` at ``ceiling_edge_distance_m`` from them.
+        None: no such refinement.
+    ceiling_edge_distance_m : float
+        Distance from the ceiling edges over which the size grows back.
     """
 
     size_m: float
@@ -319,9 +326,13 @@ class MeshPreset:
     channel_size_m: float
     description: str = ""
     reference_thickness_m: float | None = None
+    ceiling_edge_size_m: float | None = None
+    ceiling_edge_distance_m: float = 3.0e-3
 
     def __post_init__(self):
-        for name in ("size_m", "top_layer_size_m", "top_layer_elements", "chamber_region_size_m", "channel_size_m"):
+        names = ("size_m", "top_layer_size_m", "top_layer_elements", "chamber_region_size_m", "channel_size_m",
+                 "ceiling_edge_distance_m") + (("ceiling_edge_size_m",) if self.ceiling_edge_size_m is not None else ())
+        for name in names:
             if not getattr(self, name) > 0:
                 raise MeshParameterError(f"{name} must be positive (got {getattr(self, name)!r})")
         from actuator_fe.geometry import THICKNESS_RANGE_M
@@ -337,6 +348,8 @@ class MeshPreset:
         out = {k: v for k, v in vars(self).items() if k != "description"}
         if out["reference_thickness_m"] is None:
             del out["reference_thickness_m"]
+        if out["ceiling_edge_size_m"] is None:
+            del out["ceiling_edge_size_m"], out["ceiling_edge_distance_m"]
         return out
 
 
@@ -349,24 +362,35 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 
 
 #: The named presets, chosen by the mesh-convergence study of docs/fe-convergence.md:
-#: the pressure at fixed volume is most sensitive to the top layer (then to the
-#: chamber region), hardly to the Elite layer or the channels, so ``library`` refines
-#: the top layer to t / 1.5 and the chamber walls to 2.5 mm on a 4 mm background.
+#: the pressure at fixed volume is most sensitive to the top layer and, above all, to
+#: the chambers' ceiling edges (the re-entrant edges along which the top layer hinges
+#: on the walls, where the stretch concentrates), then to the chamber region, hardly to
+#: the Elite layer or the channels. ``library`` refines the top layer to t / 1.5, the
+#: chamber walls to 2.5 mm and the ceiling edges to 0.5 mm on a 4 mm background (the
+#: eleventh session's refinement of the edges took its pressure error at dV = 10 from
+#: 3.65 % to 0.93 % at t = 1.5 mm and from 3.59 % to 1.92 % at 4 mm, against ``finer``).
 #: ``library`` meshes t = 1.5 mm with these sizes and maps that mesh onto every
 #: thickness: one topology, so P and K are smooth in t (meshing each t on its own,
-#: ``library-remeshed``, the shipped library's preset until the sixth session, makes K
-#: jump by up to 3 % of its range between neighbours). With the 4-point quadrature its
-#: stretched elements at large t stopped most thick curves early; with the 14-point
-#: rule (the solver's default since then) they run to the Gent limit.
+#: ``library-remeshed``, makes K jump by up to 3 % of its range between neighbours).
+#: The ``*-unrefined`` presets are the ones of the first ten sessions (no edge
+#: refinement), kept to reproduce the earlier tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
                       chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3)
+_EDGES = dict(ceiling_edge_distance_m=3.0e-3)
 PRESETS: dict[str, MeshPreset] = {
     "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
-    "library": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
+    "library": MeshPreset(**_LIBRARY_SIZES, **_EDGES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
                           description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
-    "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
-    "fine": preset_family(3.0e-3, 1.5, "mesh-convergence studies"),
-    "finer": preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
+    "library-remeshed": MeshPreset(**_LIBRARY_SIZES, **_EDGES, ceiling_edge_size_m=0.5e-3,
+                                   description="library sizes, each thickness meshed on its own"),
+    "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), **_EDGES,
+                                ceiling_edge_size_m=0.4e-3),
+    "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"), **_EDGES,
+                                 ceiling_edge_size_m=0.35e-3),
+    "library-unrefined": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
+                                    description="the library preset of sessions 6-10 (no edge refinement)"),
+    "fine-unrefined": preset_family(3.0e-3, 1.5, "the fine preset of sessions 1-10"),
+    "finer-unrefined": preset_family(2.0e-3, 2.0, "the finer preset of sessions 1-10"),
 }
 
 #: Relative tolerance of the meshed cavity and material volumes against the exact ones.
@@ -398,6 +422,39 @@ def _box_field(gmsh, lo_mm, hi_mm, size_in, size_out):
     gmsh.model.mesh.field.setNumber(f, "VIn", float(size_in))
     gmsh.model.mesh.field.setNumber(f, "VOut", float(size_out))
     return f
+
+
+def _ceiling_edge_field(gmsh, ceiling_z_mm: float, sizes: MeshPreset, s: float):
+    """A size field growing linearly from ``ceiling_edge_size_m`` on the chambers'
+    ceiling edges (the cavity's edges in the plane z = 2t + h, where the top layer
+    hinges on the walls) to the background size at ``ceiling_edge_distance_m``."""
+    cavity = gmsh.model.getEntitiesForPhysicalGroup(2, _group_tag(gmsh, 2, "cavity"))
+    curves = {abs(c) for _, c in gmsh.model.getBoundary([(2, int(f)) for f in cavity], combined=False,
+                                                       oriented=False)}
+    on_ceiling = []
+    for c in sorted(curves):
+        z_lo, z_hi = np.array(gmsh.model.getBoundingBox(1, c)).reshape(2, 3)[:, 2]
+        if abs(z_lo + 1e-7 - ceiling_z_mm) < 1e-6 and abs(z_hi - 1e-7 - ceiling_z_mm) < 1e-6:
+            on_ceiling.append(c)
+    if not on_ceiling:
+        raise MeshingError("found no cavity edges in the chamber ceiling plane")
+    field = gmsh.model.mesh.field
+    dist = field.add("Distance")
+    field.setNumbers(dist, "CurvesList", on_ceiling)
+    field.setNumber(dist, "Sampling", 200)
+    thr = field.add("Threshold")
+    field.setNumber(thr, "InField", dist)
+    for key, value in (("SizeMin", sizes.ceiling_edge_size_m), ("SizeMax", sizes.size_m),
+                       ("DistMin", 0.0), ("DistMax", sizes.ceiling_edge_distance_m)):
+        field.setNumber(thr, key, value * s)
+    return thr
+
+
+def _group_tag(gmsh, dim, name):
+    for d, tag in gmsh.model.getPhysicalGroups(dim):
+        if gmsh.model.getPhysicalName(d, tag) == name:
+            return tag
+    raise MeshingError(f"no physical group {name!r}")
 
 
 def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse", half: bool = True,
@@ -501,6 +558,8 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         for b in geo.channel_boxes(half=True):
             lo, hi = np.asarray(b.lo) * s - pad, np.asarray(b.hi) * s + pad
             fields.append(_box_field(gmsh, lo, hi, sizes.channel_size_m * s, sizes.size_m * s))
+        if sizes.ceiling_edge_size_m is not None:
+            fields.append(_ceiling_edge_field(gmsh, geo.chamber_ceiling_z_m * s, sizes, s))
         fmin = gmsh.model.mesh.field.add("Min")
         gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
         gmsh.model.mesh.field.setAsBackgroundMesh(fmin)

@@ -6,7 +6,7 @@ are interpolated (monotone cubic, between converged points no more than
 ``MAX_INCREMENT`` apart) at the volume changes ``DV_POINTS`` and compared with the
 finest mesh. The ``library`` preset must be within 2 % of the finest in both.
 
-Slow (hours on two cores: the `finer` mesh at t = 4 mm has about 150k unknowns):
+Slow (`finer` has 185 698 and 228 906 unknowns at t = 1.5 and 4 mm):
 ``make test-slow``. Run as a script to print the
 table of docs/fe-convergence.md::
 
@@ -102,22 +102,13 @@ def markdown_table(runs_by_t: dict[float, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-_THIN_END_MISSES = pytest.mark.xfail(strict=True, reason=(
-    "measured in the sixth session with the 14-point quadrature: at t = 1.5 mm `library` "
-    "is +2.45 to +3.08 % above `finer` in pressure for dV = 6-10 (curvature -1.88 % at "
-    "worst); with the 4-point rule it was +1.87 % (docs/fe-convergence.md)"))
-
-
-_THICK_END_MISSES = pytest.mark.xfail(strict=True, reason=(
-    "measured in the eighth session (14-point quadrature, 2 threads): at t = 4 mm `library` "
-    "is +1.85 % and +2.10 % above `finer` (154 345 dofs) in pressure at dV = 8 and 10 "
-    "(curvature within 0.38 %; `fine` +1.27 %) (docs/fe-convergence.md)"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("t_mm", [pytest.param(1.5, marks=_THIN_END_MISSES),
-                                  pytest.param(4.0, marks=_THICK_END_MISSES)])
+@pytest.mark.parametrize("t_mm", THICKNESSES_MM)
 def test_library_preset_within_2_percent_of_the_finest(t_mm):
+    """Eleventh session (ceiling edges refined in every preset but `coarse`): `library`
+    was +0.93 % (t = 1.5 mm) and +1.92 % (4 mm) above `finer` in pressure at worst, and
+    within 0.87 % in curvature (docs/fe-convergence.md). Until then it missed at both
+    ends (+3.08 % and +2.10 % against the unrefined `finer`): strict xfails."""
     pytest.importorskip("gmsh")
     runs = [inflate_preset(t_mm, preset) for preset in CONVERGENCE_PRESETS]
     print("\n" + markdown_table({t_mm: runs}))

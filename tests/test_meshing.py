@@ -303,3 +303,32 @@ def test_presets_without_a_reference_keep_their_parameters():
     assert "reference_thickness_m" not in PRESETS["coarse"].parameters()
     assert set(PRESETS["coarse"].parameters()) == {"size_m", "top_layer_size_m", "top_layer_elements",
                                                     "chamber_region_size_m", "channel_size_m"}
+
+
+def test_ceiling_edge_refinement_puts_small_elements_on_the_hinge_lines(meshing):
+    """``ceiling_edge_size_m`` refines the top layer's hinge lines (the chambers'
+    ceiling edges) and nothing far from them; the mesh stays exact and named."""
+    plain = PRESETS["coarse"]
+    refined = dataclasses.replace(plain, ceiling_edge_size_m=1.0 * MM, ceiling_edge_distance_m=3.0 * MM)
+    t_mm = 2.0
+    meshes = {name: meshing.build_actuator_mesh(t_mm * MM, p) for name, p in (("plain", plain), ("refined", refined))}
+    check_actuator(meshes["refined"], t_mm, half=True)
+    geo = meshes["refined"].meta["geometry"]
+    ceiling_z = geo["bottom_thickness_m"] + geo["chamber_height_m"]
+
+    def edge_lengths(tagged, near: bool):
+        m = tagged.mesh
+        mid = 0.5 * (m.p[:, m.edges[0]] + m.p[:, m.edges[1]])
+        length = np.linalg.norm(m.p[:, m.edges[0]] - m.p[:, m.edges[1]], axis=0)
+        # near a ceiling edge: close to the ceiling plane and to a chamber's side wall
+        close = (np.abs(mid[2] - ceiling_z) < 0.5 * MM) & (np.abs(mid[1] - geo["chamber_width_m"] / 2) < 0.5 * MM)
+        far = mid[2] < geo["bottom_thickness_m"]  # in the Elite layer, > 3 mm below the ceiling
+        return length[close if near else far]
+
+    assert np.median(edge_lengths(meshes["refined"], True)) < 0.6 * np.median(edge_lengths(meshes["plain"], True))
+    assert np.median(edge_lengths(meshes["refined"], False)) > 0.8 * np.median(edge_lengths(meshes["plain"], False))
+    params = refined.parameters()
+    assert params["ceiling_edge_size_m"] == 1.0 * MM and params["ceiling_edge_distance_m"] == 3.0 * MM
+    assert "ceiling_edge_size_m" not in plain.parameters()
+    with pytest.raises(meshing.MeshParameterError, match="ceiling_edge_size_m"):
+        dataclasses.replace(plain, ceiling_edge_size_m=0.0)
