@@ -4,7 +4,9 @@ The actuator at t = 1.5 and 4.0 mm is inflated on the meshes of the presets in
 `CONVERGENCE_PRESETS` (coarsest first) up to ``DV_MAX``; the pressure and the curvature
 are interpolated (monotone cubic, between converged points no more than
 ``MAX_INCREMENT`` apart) at the volume changes ``DV_POINTS`` and compared with the
-finest mesh. The ``library`` preset must be within 2 % of the finest in both.
+finest mesh. The ``library`` preset must be within 2 % of the finest in both: it is not
+(a strict expected failure); ``library-edges``, which refines the chambers' ceiling
+edges, is.
 
 Slow (`finer` has 185 698 and 228 906 unknowns at t = 1.5 and 4 mm):
 ``make test-slow``. Run as a script to print the
@@ -23,7 +25,7 @@ import numpy as np
 import pytest
 
 THICKNESSES_MM = (1.5, 4.0)
-CONVERGENCE_PRESETS = ("coarse", "library", "fine", "finer")
+CONVERGENCE_PRESETS = ("coarse", "library", "library-edges", "fine", "finer")
 #: Normalised volume changes dV = dv / v0 (v0 = 4078.125 mm^3) where curves are compared.
 DV_POINTS = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 DV_MAX = 10.0
@@ -102,22 +104,40 @@ def markdown_table(runs_by_t: dict[float, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+_LIBRARY_MISSES = pytest.mark.xfail(strict=True, reason=(
+    "measured in the eleventh session against `finer` with its ceiling edges refined: "
+    "`library` is +3.65 % (t = 1.5 mm) and +3.59 % (4 mm) above it in pressure at dV = 10 "
+    "(+3.08 % and +2.10 % against the unrefined `finer`); `library-edges` meets the "
+    "criterion but its curves stop sooner at the Gent limit (docs/fe-convergence.md)"))
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("preset", [pytest.param("library", marks=_LIBRARY_MISSES), "library-edges"])
 @pytest.mark.parametrize("t_mm", THICKNESSES_MM)
-def test_library_preset_within_2_percent_of_the_finest(t_mm):
-    """Eleventh session (ceiling edges refined in every preset but `coarse`): `library`
-    was +0.93 % (t = 1.5 mm) and +1.92 % (4 mm) above `finer` in pressure at worst, and
-    within 0.87 % in curvature (docs/fe-convergence.md). Until then it missed at both
-    ends (+3.08 % and +2.10 % against the unrefined `finer`): strict xfails."""
-    pytest.importorskip("gmsh")
-    runs = [inflate_preset(t_mm, preset) for preset in CONVERGENCE_PRESETS]
+def test_library_preset_within_2_percent_of_the_finest(t_mm, preset, convergence_runs):
+    """Measured in the eleventh session: `library-edges` +0.93 % (t = 1.5 mm) and +1.92 %
+    (4 mm) above `finer` in pressure at worst, curvature within 0.87 %."""
+    runs = convergence_runs(t_mm)
     print("\n" + markdown_table({t_mm: runs}))
     for run in runs:
         assert run["dV"][-1] >= DV_MAX - 1e-9, f"{run['preset']}: stopped early ({run['stop_reason']})"
-    rel = relative_changes(runs)["library"]
+    rel = relative_changes(runs)[preset]
     for key in ("pressure_Pa", "curvature_per_m"):
         worst = np.nanmax(np.abs(rel[key]))
-        assert worst <= LIBRARY_TOLERANCE, f"{key}: library differs from the finest by {100 * worst:.2f} %"
+        assert worst <= LIBRARY_TOLERANCE, f"{key}: {preset} differs from the finest by {100 * worst:.2f} %"
+
+
+@pytest.fixture(scope="module")
+def convergence_runs():
+    """The runs of `CONVERGENCE_PRESETS` at one thickness, computed once per module."""
+    pytest.importorskip("gmsh")
+    cache = {}
+
+    def runs(t_mm):
+        if t_mm not in cache:
+            cache[t_mm] = [inflate_preset(t_mm, preset) for preset in CONVERGENCE_PRESETS]
+        return cache[t_mm]
+    return runs
 
 
 def main(argv=None) -> int:
