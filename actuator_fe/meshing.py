@@ -377,17 +377,15 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: ``*-unrefined`` ones are those of the first ten sessions, to reproduce older tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
                       chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3)
-_EDGES = dict(ceiling_edge_distance_m=3.0e-3)
 PRESETS: dict[str, MeshPreset] = {
     "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
     "library": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
                           description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
-    "library-edges": MeshPreset(**_LIBRARY_SIZES, **_EDGES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
+    "library-edges": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
                                 description="library, with 0.5 mm on the chambers' ceiling edges"),
     "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
-    "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), **_EDGES,
-                                ceiling_edge_size_m=0.4e-3),
-    "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"), **_EDGES,
+    "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), ceiling_edge_size_m=0.4e-3),
+    "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
                                  ceiling_edge_size_m=0.35e-3),
     "fine-unrefined": preset_family(3.0e-3, 1.5, "the fine preset of sessions 1-10"),
     "finer-unrefined": preset_family(2.0e-3, 2.0, "the finer preset of sessions 1-10"),
@@ -424,12 +422,11 @@ def _box_field(gmsh, lo_mm, hi_mm, size_in, size_out):
     return f
 
 
-def _ceiling_edge_field(gmsh, ceiling_z_mm: float, sizes: MeshPreset, s: float):
+def _ceiling_edge_field(gmsh, cavity_faces, ceiling_z_mm: float, sizes: MeshPreset, s: float):
     """A size field growing linearly from ``ceiling_edge_size_m`` on the chambers'
-    ceiling edges (the cavity's edges in the plane z = 2t + h, where the top layer
-    hinges on the walls) to the background size at ``ceiling_edge_distance_m``."""
-    cavity = gmsh.model.getEntitiesForPhysicalGroup(2, _group_tag(gmsh, 2, "cavity"))
-    curves = {abs(c) for _, c in gmsh.model.getBoundary([(2, int(f)) for f in cavity], combined=False,
+    ceiling edges (the edges of the cavity faces in the plane z = 2t + h, where the top
+    layer hinges on the walls) to the background size at ``ceiling_edge_distance_m``."""
+    curves = {abs(c) for _, c in gmsh.model.getBoundary([(2, f) for f in cavity_faces], combined=False,
                                                        oriented=False)}
     on_ceiling = []
     for c in sorted(curves):
@@ -448,13 +445,6 @@ def _ceiling_edge_field(gmsh, ceiling_z_mm: float, sizes: MeshPreset, s: float):
                        ("DistMin", 0.0), ("DistMax", sizes.ceiling_edge_distance_m)):
         field.setNumber(thr, key, value * s)
     return thr
-
-
-def _group_tag(gmsh, dim, name):
-    for d, tag in gmsh.model.getPhysicalGroups(dim):
-        if gmsh.model.getPhysicalName(d, tag) == name:
-            return tag
-    raise MeshingError(f"no physical group {name!r}")
 
 
 def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse", half: bool = True,
@@ -559,7 +549,7 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
             lo, hi = np.asarray(b.lo) * s - pad, np.asarray(b.hi) * s + pad
             fields.append(_box_field(gmsh, lo, hi, sizes.channel_size_m * s, sizes.size_m * s))
         if sizes.ceiling_edge_size_m is not None:
-            fields.append(_ceiling_edge_field(gmsh, geo.chamber_ceiling_z_m * s, sizes, s))
+            fields.append(_ceiling_edge_field(gmsh, faces["cavity"], geo.chamber_ceiling_z_m * s, sizes, s))
         fmin = gmsh.model.mesh.field.add("Min")
         gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
         gmsh.model.mesh.field.setAsBackgroundMesh(fmin)
