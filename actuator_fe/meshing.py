@@ -422,6 +422,11 @@ def _box_field(gmsh, lo_mm, hi_mm, size_in, size_out):
     return f
 
 
+def _bounding_box(gmsh, dim: int, tag: int) -> np.ndarray:
+    """An entity's bounding box, rows (lo, hi) [mm], without gmsh's padding of 1e-7."""
+    return np.array(gmsh.model.getBoundingBox(dim, tag)).reshape(2, 3) + np.array([[1e-7], [-1e-7]])
+
+
 def _ceiling_edge_field(gmsh, cavity_faces, ceiling_z_mm: float, sizes: MeshPreset, s: float):
     """A size field growing linearly from ``ceiling_edge_size_m`` on the chambers'
     ceiling edges (the edges of the cavity faces in the plane z = 2t + h, where the top
@@ -430,8 +435,7 @@ def _ceiling_edge_field(gmsh, cavity_faces, ceiling_z_mm: float, sizes: MeshPres
                                                        oriented=False)}
     on_ceiling = []
     for c in sorted(curves):
-        z_lo, z_hi = np.array(gmsh.model.getBoundingBox(1, c)).reshape(2, 3)[:, 2]
-        if abs(z_lo + 1e-7 - ceiling_z_mm) < 1e-6 and abs(z_hi - 1e-7 - ceiling_z_mm) < 1e-6:
+        if np.all(np.abs(_bounding_box(gmsh, 1, c)[:, 2] - ceiling_z_mm) < 1e-6):
             on_ceiling.append(c)
     if not on_ceiling:
         raise MeshingError("found no cavity edges in the chamber ceiling plane")
@@ -515,8 +519,7 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         tol = 1e-6  # mm
         faces = {"cavity": [], "clamp": [], "symmetry": []}
         for _, f in gmsh.model.getBoundary([(3, v) for v in vols], combined=True, oriented=False):
-            lo_hi = np.array(gmsh.model.getBoundingBox(2, abs(f))).reshape(2, 3)
-            lo_hi = lo_hi + np.array([[1e-7], [-1e-7]])  # gmsh pads boxes by 1e-7
+            lo_hi = _bounding_box(gmsh, 2, abs(f))
             flat = np.abs(lo_hi[1] - lo_hi[0]) < tol
             at = lambda axis, value: flat[axis] and abs(lo_hi[0, axis] - value) < tol  # noqa: E731
             if at(0, 0.0):

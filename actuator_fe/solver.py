@@ -387,11 +387,11 @@ def parse_overrides(items) -> dict:
     for item in items:
         name, sep, value = item.partition("=")
         try:
+            if not sep:
+                raise ValueError
             out[name] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
-            sep = ""
-        if not sep:
-            raise ValueError(f"expected NAME=VALUE with a Python literal, got {item!r}")
+            raise ValueError(f"expected NAME=VALUE with a Python literal, got {item!r}") from None
         if name not in known:
             raise ValueError(f"{name!r} is not an InflationSettings field")
     return out

@@ -87,9 +87,11 @@ class MinorLosses:
     bend: float = 1.5
     connector_radius_m: float = 0.79375e-3
 
+    #: The dimensionless coefficients (every field but the connector radius).
+    COEFFICIENTS = ("entrance", "contraction_turbulent", "contraction_laminar", "expansion", "exit", "bend")
+
     def __post_init__(self):
-        for key in ("entrance", "contraction_turbulent", "contraction_laminar",
-                    "expansion", "exit", "bend"):
+        for key in self.COEFFICIENTS:
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
                 raise TubeLawError(f"MinorLosses `{key}` must be finite and >= 0, got {value!r}.")
@@ -138,8 +140,7 @@ def losses_for_law(tube_law: str, losses: MinorLosses = PAPER_MINOR_LOSSES) -> M
         return None
     if factor == 1.0:
         return losses
-    return replace(losses, **{key: factor * getattr(losses, key) for key in (
-        "entrance", "contraction_turbulent", "contraction_laminar", "expansion", "exit", "bend")})
+    return replace(losses, **{key: factor * getattr(losses, key) for key in MinorLosses.COEFFICIENTS})
 
 
 def reynolds_number(flow_m3_s, radius_m, fluid: Fluid = AIR):
