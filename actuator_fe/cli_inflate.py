@@ -144,17 +144,17 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
 
 def run(args) -> int:
     _check_args(args)
-    from actuator_fe.build import limit_threads
+    from actuator_fe.build import library_settings, limit_threads
 
     limit_threads(args.threads)
     from actuator_fe.materials import ecoflex, elite_double
-    from actuator_fe.solver import InflationSettings, inflate
+    from actuator_fe.solver import inflate
 
     tagged = _load_mesh(args)
-    kw = dict(volume_scale_m3=V0_M3, curvature_stop=args.k_stop)
+    kw = dict(curvature_stop=args.k_stop)
     if args.max_dv is not None:
         kw["max_volume_change"] = args.max_dv
-    settings = InflationSettings(**kw)
+    settings = library_settings(**kw)  # the library build's, so the curve is the library's
     on_step = None
     if args.vtu:
         from actuator_fe.vtu import VtuSeries
