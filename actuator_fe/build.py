@@ -264,30 +264,20 @@ def geometry_config() -> dict[str, Any]:
             "model": "half model (symmetry plane y = 0), volume change of the full actuator"}
 
 
-#: Where a library curve stops for the Gent limit: at the lock itself. A pointwise
-#: check at 0.98 (the solver's default) ends the curves at the first quadrature point
-#: near the lock, always on a re-entrant ceiling edge where the stretch grows as the
-#: elements there shrink, so that stop moved to smaller volumes with every refinement
-#: (t = 4 mm: dV = 26.7 unrefined, 16.4 with 0.5 mm edges). With 1.0 the Gent energy's
-#: own barrier keeps every point admissible and a curve ends where Newton can no longer
-#: advance against it (t = 4 mm, 0.5 mm edges: dV = 22.8, K = 1.00, at a fraction of
-#: 0.992); docs/fe-convergence.md, "Twelfth session".
-LIBRARY_GENT_STOP_FRACTION = 1.0
-
-
 def library_settings(**overrides):
     """The solver settings of a library build (and of ``actuator_fe inflate``): the
-    solver's defaults (each curve goes on to K = 2, the Gent limit or a failure) with the
-    Gent check at the lock (`LIBRARY_GENT_STOP_FRACTION`), and volumes normalised by the
-    library's v0 so that every thickness steps through the same dV. A curve to the Gent
-    limit costs 1.7-3.0 times one to dV = 20 (coarse t = 1.5 / 2.9 / 4 mm, 4-point
-    quadrature: 155 / 253 / 252 s against 94 / 89 / 85 s); ``max_volume_change``
-    (``--max-dv``) caps it."""
+    solver's defaults (each curve goes on to K = 2, the Gent limit or a failure), with
+    volumes normalised by the library's v0 so that every thickness steps through the same
+    dV. A curve to the Gent limit costs 1.7-3.0 times one to dV = 20 (coarse t = 1.5 /
+    2.9 / 4 mm, 4-point quadrature: 155 / 253 / 252 s against 94 / 89 / 85 s);
+    ``max_volume_change`` (``--max-dv``) caps it. ``gent_stop_fraction = 1.0``
+    (``--gent-stop 1.0``) ends the curves at the lock itself instead of at 0.98 at one
+    quadrature point: what `library/actuators-edges.h5` was built with (docs/fe-convergence.md,
+    "Twelfth session")."""
     from .constants import V0_M3
     from .solver import InflationSettings
 
-    return InflationSettings(**{"volume_scale_m3": V0_M3, "gent_stop_fraction": LIBRARY_GENT_STOP_FRACTION,
-                                **overrides})
+    return InflationSettings(**{"volume_scale_m3": V0_M3, **overrides})
 
 
 def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:

@@ -51,6 +51,9 @@ def add_arguments(parser) -> None:
                         help="largest normalised volume change dv/v0 (default: none below the Gent limit; the solver guards at 60)")
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
+    parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
+                        help="stop where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
+                             "solver's; 1.0: at the lock itself)")
     parser.add_argument("--threads", type=int, default=0, metavar="N",
                         help="BLAS/PARDISO/numba threads (default 0: the environment's). Runs on one "
                              "thread repeat bitwise; on two, PARDISO's rounding varies from run to run, "
@@ -70,6 +73,8 @@ def _check_args(args) -> None:
         raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
     if not (args.k_stop > 0):
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
+    if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
+        raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     if args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
     out = args.out
@@ -154,7 +159,9 @@ def run(args) -> int:
     kw = dict(curvature_stop=args.k_stop)
     if args.max_dv is not None:
         kw["max_volume_change"] = args.max_dv
-    settings = library_settings(**kw)  # the library build's, so the curve is the library's
+    if args.gent_stop is not None:
+        kw["gent_stop_fraction"] = args.gent_stop
+    settings = library_settings(**kw)  # the library build's settings: the same curve
     on_step = None
     if args.vtu:
         from actuator_fe.vtu import VtuSeries

@@ -41,6 +41,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of each curve "
                              "(default: none, each curve goes on to K = 2 or the Gent limit)")
+    parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
+                        help="end a curve where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
+                             "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
@@ -71,6 +74,8 @@ def run(args) -> int:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
     if args.max_dv is not None and not (args.max_dv > 0):
         raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
+    if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
+        raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     out = Path(args.out)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
@@ -84,7 +89,10 @@ def run(args) -> int:
                                    key=None if args.from_parts == "auto" else args.from_parts,
                                    thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
         else:
-            settings = None if args.max_dv is None else library_settings(max_volume_change=args.max_dv)
+            overrides = {name: value for name, value in (("max_volume_change", args.max_dv),
+                                                          ("gent_stop_fraction", args.gent_stop))
+                         if value is not None}
+            settings = library_settings(**overrides) if overrides else None
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,
                               command=_command_line(),

@@ -365,26 +365,27 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: the pressure at fixed volume is most sensitive to the chambers' ceiling edges (the
 #: re-entrant edges along which the top layer hinges on the walls, where the stretch
 #: concentrates) and the top layer, then to the chamber region, hardly to the Elite
-#: layer or the channels. ``library`` (the shipped library's, since the twelfth session)
-#: refines the top layer to t / 1.5, the chamber walls to 2.5 mm and the ceiling edges
-#: to 0.5 mm on a 4 mm background: within 2 % of ``finer`` in P and K at both ends of
-#: the range. It meshes t = 1.5 mm and maps that mesh onto every thickness: one
-#: topology, so P and K are smooth in t (meshing each t on its own, ``library-remeshed``,
-#: makes K jump by up to 3 % of its range between neighbours). ``library-unrefined`` is
-#: the library mesh of sessions 6-11, without the edge refinement (3.6 % above ``finer``
-#: in pressure at dV = 10). ``fine`` and ``finer`` refine the edges too (references of
-#: the study); the ``*-unrefined`` ones are those of the first ten sessions, to
-#: reproduce older tables.
+#: layer or the channels. ``library`` (the shipped library's) refines the top layer to
+#: t / 1.5 and the chamber walls to 2.5 mm on a 4 mm background; it meshes t = 1.5 mm
+#: and maps that mesh onto every thickness: one topology, so P and K are smooth in t
+#: (meshing each t on its own, ``library-remeshed``, makes K jump by up to 3 % of its
+#: range between neighbours). ``library-edges`` adds 0.5 mm on the ceiling edges: within
+#: 2 % of ``finer`` at both ends of the range (``library`` is 3.6 % above it in pressure
+#: at dV = 10), but its curves reach the solver's 0.98 Gent check at the edges sooner
+#: (t = 4 mm at dV = 16.4, K = 0.80, against 26.7 and 1.09); stopped at the lock itself
+#: (``--gent-stop 1.0``) they reach K >= 1 again, at 2x the build time:
+#: ``library/actuators-edges.h5`` (twelfth session). ``fine`` and ``finer`` refine the
+#: edges too (references of the study); the ``*-unrefined`` ones are those of the first
+#: ten sessions, to reproduce older tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
                       chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3)
 PRESETS: dict[str, MeshPreset] = {
     "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
-    "library": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
-                          description="the shipped library: library sizes and 0.5 mm on the chambers' "
-                                      "ceiling edges at t = 1.5 mm, mapped onto every t"),
-    "library-unrefined": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
-                                    description="the library preset of sessions 6-11 (no edge refinement)"),
-    "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library-unrefined sizes, each thickness meshed on its own"),
+    "library": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
+                          description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
+    "library-edges": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
+                                description="library, with 0.5 mm on the chambers' ceiling edges"),
+    "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
     "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), ceiling_edge_size_m=0.4e-3),
     "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"),
                                  ceiling_edge_size_m=0.35e-3),

@@ -8,7 +8,8 @@ runs in its own process so that the peak memory is its own. Not a test: it measu
     python bench/bench_fe.py [--presets coarse library] [--thickness 2.9] [--max-dv DV]
                              [--set NAME=VALUE ...]
 
-``--set`` overrides an `InflationSettings` field (a Python literal), for A/B runs of one
+Each curve is solved with the library build's settings (`library_settings`: to K = 2 or
+the Gent limit). ``--set`` overrides an `InflationSettings` field (a Python literal), for A/B runs of one
 setting in the same spell of the machine, e.g. ``--set chord_below=None``.
 """
 
@@ -24,18 +25,20 @@ import time
 
 
 def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, overrides: dict) -> dict:
+    from actuator_fe.build import library_settings
     from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.meshing import actuator_mesh
-    from actuator_fe.solver import InflationSettings, inflate
+    from actuator_fe.solver import inflate
 
     t0 = time.perf_counter()
     tagged = actuator_mesh(thickness_mm, preset=preset, half=True)
     t_mesh = time.perf_counter() - t0
-    kw = dict(volume_scale_m3=V0_M3, newton=newton, **overrides)
+    kw = dict(newton=newton, **overrides)
     if max_dv is not None:
         kw["max_volume_change"] = max_dv
-    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, InflationSettings(**kw))
+    # the library build's settings: the curve timed is the library's curve
+    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, library_settings(**kw))
     tm = r.timings
     its = max(tm["newton_iterations"], 1)
     steps = max(len(r.volume_change_m3) - 1, 1)

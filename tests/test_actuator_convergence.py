@@ -4,9 +4,9 @@ The actuator at t = 1.5 and 4.0 mm is inflated on the meshes of the presets in
 `CONVERGENCE_PRESETS` (coarsest first) up to ``DV_MAX``; the pressure and the curvature
 are interpolated (monotone cubic, between converged points no more than
 ``MAX_INCREMENT`` apart) at the volume changes ``DV_POINTS`` and compared with the
-finest mesh. The ``library`` preset must be within 2 % of the finest in both: it is, since
-the twelfth session refined its chambers' ceiling edges; ``library-unrefined``, the
-library mesh before that, is not (a strict expected failure).
+finest mesh. The ``library`` preset must be within 2 % of the finest in both: it is not
+(a strict expected failure); ``library-edges``, which refines the chambers' ceiling
+edges, is.
 
 Slow (`finer` has 185 698 and 228 906 unknowns at t = 1.5 and 4 mm):
 ``make test-slow``. Run as a script to print the
@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 THICKNESSES_MM = (1.5, 4.0)
-CONVERGENCE_PRESETS = ("coarse", "library-unrefined", "library", "fine", "finer")
+CONVERGENCE_PRESETS = ("coarse", "library", "library-edges", "fine", "finer")
 #: Normalised volume changes dV = dv / v0 (v0 = 4078.125 mm^3) where curves are compared.
 DV_POINTS = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 DV_MAX = 10.0
@@ -104,18 +104,20 @@ def markdown_table(runs_by_t: dict[float, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-_UNREFINED_MISSES = pytest.mark.xfail(strict=True, reason=(
+_LIBRARY_MISSES = pytest.mark.xfail(strict=True, reason=(
     "measured in the eleventh session against `finer` with its ceiling edges refined: "
-    "`library-unrefined` (the library mesh of sessions 6-11) is +3.65 % (t = 1.5 mm) and "
-    "+3.59 % (4 mm) above it in pressure at dV = 10 (docs/fe-convergence.md)"))
+    "`library` is +3.65 % (t = 1.5 mm) and +3.59 % (4 mm) above it in pressure at dV = 10 "
+    "(+3.08 % and +2.10 % against the unrefined `finer`); `library-edges` meets the "
+    "criterion, but its library, stopped at the Gent lock to keep the range "
+    "(library/actuators-edges.h5), takes 49 min to build (docs/fe-convergence.md)"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("preset", ["library", pytest.param("library-unrefined", marks=_UNREFINED_MISSES)])
+@pytest.mark.parametrize("preset", [pytest.param("library", marks=_LIBRARY_MISSES), "library-edges"])
 @pytest.mark.parametrize("t_mm", THICKNESSES_MM)
 def test_library_preset_within_2_percent_of_the_finest(t_mm, preset, convergence_runs):
-    """Measured in the eleventh session (as `library-edges`): `library` +0.93 % (t = 1.5 mm)
-    and +1.92 % (4 mm) above `finer` in pressure at worst, curvature within 0.87 %."""
+    """Measured in the eleventh session: `library-edges` +0.93 % (t = 1.5 mm) and +1.92 %
+    (4 mm) above `finer` in pressure at worst, curvature within 0.87 %."""
     runs = convergence_runs(t_mm)
     print("\n" + markdown_table({t_mm: runs}))
     for run in runs:

@@ -250,6 +250,7 @@ def _cli(*args, cwd=REPO):
     (["--workers", "-1"], "--workers"),
     (["--out", "x.txt"], "--out"),
     (["--max-dv", "-1"], "--max-dv must be > 0"),
+    (["--gent-stop", "0"], "--gent-stop must lie in (0, 1]"),
     (["--mesh", "nonesuch", "--thickness", "2"], "unknown mesh preset"),
     (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
 ])
@@ -269,6 +270,18 @@ def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
     capped = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse",
                           settings=B.library_settings(max_volume_change=20.0))
     assert capped.config["solver"]["max_volume_change"] == 20.0 and capped.key != full.key
+
+
+def test_library_gent_stop_is_a_fingerprinted_knob(tmp_path):
+    """``--gent-stop`` moves the Gent check of a build (1.0: at the lock itself, as for
+    `library/actuators-edges.h5`) and is part of the configuration's fingerprint."""
+    from actuator_fe.solver import InflationSettings
+
+    default = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse")
+    lock = B.plan_build(out=tmp_path / "a.h5", thicknesses_m=[2e-3], preset="coarse",
+                        settings=B.library_settings(gent_stop_fraction=1.0))
+    assert default.config["solver"]["gent_stop_fraction"] == InflationSettings().gent_stop_fraction == 0.98
+    assert lock.config["solver"]["gent_stop_fraction"] == 1.0 and lock.key != default.key
 
 
 def test_settings_added_later_keep_older_keys_until_used(tmp_path):

@@ -1,6 +1,8 @@
-"""The shipped library (`library/actuators.h5`, built by `make library`): its provenance,
-its physics trends, its accuracy between thicknesses, and the paper's Fig. 3 cases
-simulated with the network on it. Skipped, with the reason, when it is absent."""
+"""The shipped libraries: `library/actuators.h5` (the default, built by `make library`)
+and `library/actuators-edges.h5` (the mesh-accurate alternative: ceiling edges refined,
+curves to the Gent lock). Their provenance, physics trends, accuracy between
+thicknesses, and the paper's Fig. 3 cases simulated with the network on them. Skipped,
+with the reason, when a file is absent."""
 
 import numpy as np
 import pytest
@@ -9,20 +11,33 @@ from actuator_fe.features import curve_plateau
 from actuator_fe.library import default_library_path, read_library
 from actuator_fe.loo import leave_one_out
 
+from actuator_fe.meshing import PRESETS
+
 SHIPPED = default_library_path()
-pytestmark = pytest.mark.skipif(not SHIPPED.is_file(),
-                                reason=f"no shipped library at {SHIPPED} (build it with `make library`)")
+EDGES = SHIPPED.with_name("actuators-edges.h5")
+
+
+@pytest.fixture(scope="module", params=[SHIPPED, EDGES], ids=["default", "edges"])
+def path(request):
+    if not request.param.is_file():
+        pytest.skip(f"no shipped library at {request.param} (build it with `make library`)")
+    return request.param
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return read_library(SHIPPED)
+def lib(path):
+    return read_library(path)
 
 
-def test_provenance_says_how_it_was_built(lib):
+def test_provenance_says_how_it_was_built(lib, path):
     a = lib.attrs
-    assert a["source"] == "fe" and a["mesh"]["preset"] == "library"
-    assert "actuator_fe library" in a["command"]
+    assert a["source"] == "fe" and "actuator_fe library" in a["command"]
+    if path == SHIPPED:
+        assert a["mesh"]["preset"] == "library" and a["solver"]["gent_stop_fraction"] == 0.98
+        assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library"].parameters())
+    else:  # built at commit 70322a7, where `library-edges` was named `library`
+        assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library-edges"].parameters())
+        assert a["solver"]["gent_stop_fraction"] == 1.0
     assert a["geometry"]["length_m"] == pytest.approx(0.075)
     assert a["materials"]["ecoflex"]["shear_modulus_Pa"] == pytest.approx(19.43e3)
     assert a["materials"]["elite"]["shear_modulus_Pa"] == pytest.approx(0.375e6)
@@ -31,8 +46,8 @@ def test_provenance_says_how_it_was_built(lib):
     assert len(a["mesh"]["sizes"]) == lib.thickness_m.size
 
 
-def test_small_and_covers_the_design_range(lib):
-    assert SHIPPED.stat().st_size < 3e6
+def test_small_and_covers_the_design_range(lib, path):
+    assert path.stat().st_size < 3e6
     assert lib.thickness_m[0] == pytest.approx(1.5e-3) and lib.thickness_m[-1] == pytest.approx(4.0e-3)
     assert lib.thickness_m.size >= 8
 
@@ -52,9 +67,9 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
     spacing, 0.71 mm) within 2 % of its range, over the range both neighbours cover.
-    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.31 %,
-    K 1.39 % (the 22-thickness library meshed per thickness that it replaced: P 1.16 %,
-    K 4.37 %)."""
+    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.30 %,
+    K 1.39 %; on the edges library P 0.35 %, K 0.95 % (the 22-thickness library meshed
+    per thickness of the third session: P 1.16 %, K 4.37 %)."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     print(f"\nleave-one-out: max P {max(e.P_rel for e in errs):.2%}, max K {max(e.K_rel for e in errs):.2%}")
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
@@ -67,10 +82,10 @@ def test_one_mesh_topology_for_every_thickness(lib):
 
 
 @pytest.fixture(scope="module")
-def fig3():
+def fig3(path):
     from actuator_fe.library_report import fig3_results
 
-    return fig3_results(SHIPPED)
+    return fig3_results(path)
 
 
 def _kmax(res):
@@ -89,7 +104,8 @@ def test_fig3_cases_run_inside_the_library(fig3):
 
 def test_fig3c_both_bend_nearly_together(fig3):
     """Paper: both to about 40 1/m together. Measured on the shipped library: 18.8 and
-    16.4 1/m, peaks 0.26 s apart (the FE actuators bend about half as much)."""
+    16.4 1/m, peaks 0.26 s apart (the FE actuators bend about half as much); on the
+    edges library 19.3 and 16.2 1/m, 0.35 s apart."""
     k1, k2 = _kmax(fig3["fig3c"])
     t1, t2 = _tmax(fig3["fig3c"])
     assert k2 == pytest.approx(k1, rel=0.25) and abs(t2 - t1) < 1.0
@@ -104,6 +120,6 @@ def test_fig3d_actuator_2_bends_later_and_less(fig3):
 
 def test_fig3e_both_reach_the_same_curvature_at_different_times(fig3):
     """Paper: both about 45 1/m, at different times. Measured: 22.9 and 23.7 1/m, peaks
-    at 2.50 s and 4.41 s."""
+    at 2.50 s and 4.41 s (edges library: 23.2 and 23.8 1/m, 2.50 s and 4.44 s)."""
     (k1, k2), (t1, t2) = _kmax(fig3["fig3e"]), _tmax(fig3["fig3e"])
     assert k2 == pytest.approx(k1, rel=0.1) and t2 - t1 > 1.0
