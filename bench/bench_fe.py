@@ -9,8 +9,9 @@ runs in its own process so that the peak memory is its own. Not a test: it measu
                              [--set NAME=VALUE ...]
 
 Each curve is solved with the library build's settings (`library_settings`: to K = 2 or
-the Gent limit). ``--set`` overrides an `InflationSettings` field (a Python literal), for A/B runs of one
-setting in the same spell of the machine, e.g. ``--set chord_below=None``.
+the Gent limit). ``--set`` overrides an `InflationSettings` field (a Python literal),
+for A/B runs of one setting in the same spell of the machine, e.g.
+``--set chord_below=None`` or ``--set gent_stop_fraction=1.0``.
 """
 
 from __future__ import annotations
