@@ -284,6 +284,16 @@ def test_library_gent_stop_is_a_fingerprinted_knob(tmp_path):
     assert lock.config["solver"]["gent_stop_fraction"] == 1.0 and lock.key != default.key
 
 
+def test_cli_gent_stop_and_volume_cap_reach_the_written_library(tmp_path):
+    pytest.importorskip("gmsh")
+    out = tmp_path / "l.h5"
+    r = _cli("--mesh", "coarse", "--thickness", "2", "--max-dv", "0.2", "--gent-stop", "1.0", "--workers", "0",
+             "--no-figures", "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    solver = read_library(out).attrs["solver"]
+    assert solver["gent_stop_fraction"] == 1.0 and solver["max_volume_change"] == 0.2
+
+
 def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     """The line-search settings and the mesh's reference thickness are left out of the
     configuration while they have the values that reproduce the older solver and
