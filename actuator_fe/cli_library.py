@@ -89,9 +89,8 @@ def run(args) -> int:
                                    key=None if args.from_parts == "auto" else args.from_parts,
                                    thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
         else:
-            overrides = {name: value for name, value in (("max_volume_change", args.max_dv),
-                                                          ("gent_stop_fraction", args.gent_stop))
-                         if value is not None}
+            overrides = dict(max_volume_change=args.max_dv, gent_stop_fraction=args.gent_stop)
+            overrides = {k: v for k, v in overrides.items() if v is not None}
             settings = library_settings(**overrides) if overrides else None
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,

@@ -435,10 +435,7 @@ def _ceiling_edge_field(gmsh, cavity_faces, ceiling_z_mm: float, sizes: MeshPres
     layer hinges on the walls) to the background size at ``ceiling_edge_distance_m``."""
     curves = {abs(c) for _, c in gmsh.model.getBoundary([(2, f) for f in cavity_faces], combined=False,
                                                        oriented=False)}
-    on_ceiling = []
-    for c in sorted(curves):
-        if np.all(np.abs(_bounding_box(gmsh, 1, c)[:, 2] - ceiling_z_mm) < 1e-6):
-            on_ceiling.append(c)
+    on_ceiling = [c for c in sorted(curves) if np.all(np.abs(_bounding_box(gmsh, 1, c)[:, 2] - ceiling_z_mm) < 1e-6)]
     if not on_ceiling:
         raise MeshingError("found no cavity edges in the chamber ceiling plane")
     field = gmsh.model.mesh.field

@@ -10,7 +10,6 @@ import pytest
 from actuator_fe.features import curve_plateau
 from actuator_fe.library import default_library_path, read_library
 from actuator_fe.loo import leave_one_out
-
 from actuator_fe.meshing import PRESETS
 
 SHIPPED = default_library_path()
