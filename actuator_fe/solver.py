@@ -174,6 +174,19 @@ class InflationSettings:
         True (default): a failed attempt from the predictor is retried once from the
         last converged state. False: not when it failed by stalling (only after
         divergence or an inadmissible state).
+    inertia_correction : float or None
+        None (default): Newton uses the tangent as it is. A number d0: when a fresh
+        factorisation shows more negative eigenvalues than the pressure unknowns and the
+        cavity pressure (PARDISO's inertia), the displacement block's stiffness is not
+        positive definite on the constraints: the iterate is past a local instability of
+        the skin (a snap of the top layer at a chamber's ceiling edge, where the
+        equilibrium a little further on is far from the last one). The displacement
+        block's diagonal is then raised by d |diag|, d from d0 and by factors of 10 until
+        the inertia is right (IPOPT's inertia correction; the next start is the last d
+        over 3), and the attempt runs without the stall test, for up to
+        ``rescue_iterations`` iterations. Needs PARDISO (SuperLU reports no inertia).
+        Counted in ``InflationResult.timings['n_inertia_corrections']`` (extra
+        factorisations).
     gent_stop_fraction : float
         Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
     predictor : {'secant', 'none'}
@@ -221,6 +234,7 @@ class InflationSettings:
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
     retry_after_stall: bool = True
+    inertia_correction: float | None = None
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 5
@@ -246,6 +260,8 @@ class InflationSettings:
             del out["retry_after_stall"]
         if out["chord_below"] is None:
             del out["chord_below"]
+        if out["inertia_correction"] is None:
+            del out["inertia_correction"]
         return out
 
     def __post_init__(self):
@@ -300,6 +316,9 @@ class InflationSettings:
         if self.chord_below is not None and not (
                 isinstance(self.chord_below, (int, float)) and self.residual_tol < self.chord_below < 1.0):
             raise ValueError("InflationSettings: `chord_below` must be None or in (residual_tol, 1)")
+        if self.inertia_correction is not None and not (
+                isinstance(self.inertia_correction, (int, float)) and 0.0 < self.inertia_correction < 1.0):
+            raise ValueError("InflationSettings: `inertia_correction` must be None or in (0, 1)")
         if not 0.0 < self.refresh_ratio < 1.0:
             raise ValueError("InflationSettings: `refresh_ratio` must lie in (0, 1)")
         if self.predictor not in ("secant", "none"):
@@ -437,6 +456,11 @@ class _Newton:
         self._anchor_ev = None
         self.n_anchor_reuses = 0
         self.n_chord = 0  # full-Newton iterations on the attempt's earlier factors
+        # a stable state's tangent has one negative eigenvalue per constraint row
+        self.n_negative_stable = int(np.sum(self.is_p) + np.sum(self.is_c))
+        self.n_inertia_corrections = 0
+        self._shift = 0.0  # the last inertia correction's relative shift
+        self._diagonal = None  # positions of the displacement block's diagonal in the pattern
 
     def anchor_at(self, z) -> None:
         """Declare ``z`` the state that retries and rescues start from (the last converged
@@ -481,6 +505,33 @@ class _Newton:
             return ev, rn, (False, z, ev, 1, [rn], f"factorisation failed: {exc}")
         self._anchor_ev = ev
         return ev, rn, None
+
+    def _factor(self, K, s: InflationSettings) -> bool:
+        """Factor ``K`` (slot 0), with the inertia correction of ``s`` (see
+        `InflationSettings`); returns whether the factors are of a shifted matrix."""
+        self.solver.factor(K)
+        inertia = self.solver.inertia() if s.inertia_correction is not None else None
+        if inertia is None or inertia[1] <= self.n_negative_stable:
+            return False
+        if self._diagonal is None or self._diagonal[0] is not K.indptr:
+            diag = K.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
+            if not np.array_equal(K.indices[diag], np.flatnonzero(self.is_u)):
+                raise ValueError("inertia correction: the tangent's diagonal is not stored first in every row")
+            self._diagonal = (K.indptr, diag)
+        diag = self._diagonal[1]
+        d_u = np.abs(K.data[diag])
+        delta = max(s.inertia_correction, self._shift / 3.0)
+        for _ in range(12):
+            A = sp.csr_matrix((K.data.copy(), K.indices, K.indptr), shape=K.shape, copy=False)
+            A.has_canonical_format = True
+            A.data[diag] += delta * d_u
+            self.solver.factor(A)
+            self.n_inertia_corrections += 1
+            if self.solver.inertia()[1] <= self.n_negative_stable:
+                break
+            delta *= 10.0
+        self._shift = delta
+        return True
 
     def evaluate(self, z, vt, tangent=True):
         t0 = time.perf_counter()
@@ -559,14 +610,17 @@ class _Newton:
                 return True, best[1], best[2], it, history + [best[0]], ""
             return False, z, ev, it, history, msg
         slot = 0  # the factor set of this attempt's latest factorisation
-        for it in range(1, max_its + 1):
+        snapping = False  # an inertia correction has been needed (no stall test, more iterations)
+        it = 0
+        while it < (max(max_its, s.rescue_iterations) if snapping else max_its):
+            it += 1
             fresh = False
             if anchored and it == 1:  # the anchor's factors are this state's
                 fresh, slot = True, 1
             elif refresh:
                 evk = self.with_tangent(ev, z, vt)
                 try:
-                    self.solver.factor(evk.matrix)
+                    snapping |= self._factor(evk.matrix, s)
                 except Exception as exc:  # PARDISO errors, singular factors
                     self.have_factors = False
                     return False, z, ev, it, history, f"factorisation failed: {exc}"
@@ -609,8 +663,10 @@ class _Newton:
                 return True, z, ev, it, history, ""
             if rn < best[0]:
                 best = (rn, z, ev)
-            wandering = rn > s.divergence_factor * history[0] or (it >= s.stall_iterations and rn > history[0])
-            stalled = it >= s.stall_iterations and len(history) >= 4 and rn > s.stall_reduction * history[-4]
+            wandering = rn > s.divergence_factor * history[0] or (
+                not snapping and it >= s.stall_iterations and rn > history[0])
+            stalled = (not snapping and it >= s.stall_iterations and len(history) >= 4
+                       and rn > s.stall_reduction * history[-4])
             if wandering or stalled:
                 # give up early: the caller retries without the predictor (after a
                 # wandering attempt) or with a smaller increment
@@ -621,7 +677,7 @@ class _Newton:
             else:  # a chord step next when close enough, unless the last one contracted poorly
                 refresh = not (s.chord_below is not None and rn < s.chord_below
                                and (fresh or contraction <= s.refresh_ratio))
-        return relaxed(max_its, "no convergence in max_newton_iterations")
+        return relaxed(it, "no convergence in max_newton_iterations")
 
 
     def _projected_search(self, z, dz, ev, vt, s):
@@ -939,7 +995,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
                    n_anchor_reuses=newton.n_anchor_reuses, n_chord_iterations=newton.n_chord,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
-                   n_relaxed_steps=newton.n_relaxed, n_pseudo_transient_steps=newton.n_pseudo_transient,
+                   n_relaxed_steps=newton.n_relaxed, n_inertia_corrections=newton.n_inertia_corrections, n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)
     return InflationResult(
         volume_change_m3=np.asarray(rec["dv"]) * scale,

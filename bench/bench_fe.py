@@ -52,7 +52,7 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, 
                 mesh_s=t_mesh, tangent_assembly_s=tangent, residual_assembly_s=residual, factor_s=factor,
                 solve_s=tm["solve_s"] / max(tm["n_solve"], 1), steps=steps, its_per_step=its / steps,
                 factors_per_step=tm["n_factor"] / steps, chord_its=tm.get("n_chord_iterations", 0),
-                curve_s=r.wall_time_s, per_iteration_s=per_it,
+                corrections=tm.get("n_inertia_corrections", 0), curve_s=r.wall_time_s, per_iteration_s=per_it,
                 ratio=per_it / factor, full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
                 peak_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 stop=r.stop_reason, dV_end=float(r.volume_change_m3[-1] / V0_M3),
@@ -93,10 +93,10 @@ def main(argv=None) -> int:
     cols = [("preset", "{:>8}"), ("dofs", "{:>7d}"), ("tangent_assembly_s", "{:>8.3f}"),
             ("residual_assembly_s", "{:>8.3f}"), ("factor_s", "{:>7.3f}"), ("solve_s", "{:>7.3f}"),
             ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"),
-            ("chord_its", "{:>5d}"),
+            ("chord_its", "{:>5d}"), ("corrections", "{:>5d}"),
             ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
             ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
-    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord",
+    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord", "corr",
              "curve[s]", "peak[MB]", "ratio", "fullN", "stop", "dV_end", "K_end"]
     print(f"FE benchmark, t = {args.thickness} mm, half model, Newton '{args.newton}', "
           f"settings {overrides or 'default'}, "

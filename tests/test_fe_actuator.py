@@ -87,7 +87,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
                                  dict(retry_after_stall=1), dict(pseudo_transient_increments=(0.1, 0.0)),
                                  dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
-                                 dict(chord_below=1.0)])
+                                 dict(chord_below=1.0), dict(inertia_correction=0.0),
+                                 dict(inertia_correction=1.0), dict(inertia_correction="1e-4")])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -282,3 +283,39 @@ def test_benchmark_setting_overrides_are_parsed_and_checked():
                       ("chordbelow=1e-4", "chordbelow")):
         with pytest.raises(ValueError, match=word):
             parse_overrides([bad])
+
+
+def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stable():
+    """With ``inertia_correction``, a tangent with one negative eigenvalue too many (here
+    made so by lowering one displacement diagonal entry) is factored shifted, until
+    PARDISO counts one negative eigenvalue per constraint row; a stable tangent, or any
+    tangent without the setting, is factored as it is."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver, pardiso_available
+    from actuator_fe.solver import _Newton
+
+    if not pardiso_available():
+        pytest.skip("the inertia needs PARDISO")
+    pb = MixedProblem(load_committed_mesh("actuator_t4.0_half_coarse"), MATERIALS)
+    z0 = pb.zero_state()
+    K = pb.evaluate(z0, pb.cavity_volume(z0)).matrix
+    s = InflationSettings(volume_scale_m3=V0_M3, inertia_correction=1e-4)
+    newton = _Newton(pb, s, SymmetricSolver())
+    stable = newton.n_negative_stable
+    assert stable == int(np.sum(newton.is_p)) + 1
+    assert newton._factor(K, s) is False and newton.n_inertia_corrections == 0
+    assert newton.solver.inertia()[1] == stable
+    i = int(np.flatnonzero(newton.is_u)[len(newton.is_u) // 3])
+    row = slice(K.indptr[i], K.indptr[i + 1])
+    assert K.indices[row][0] == i  # the diagonal entry comes first in its row
+    unstable = K.copy()
+    unstable.data[K.indptr[i]] = -unstable.data[K.indptr[i]]
+    newton.solver.factor(unstable)
+    assert newton.solver.inertia()[1] == stable + 1
+    assert newton._factor(unstable, replace(s, inertia_correction=None)) is False
+    assert newton._factor(unstable, s) is True
+    assert newton.n_inertia_corrections >= 1 and newton.solver.inertia()[1] == stable
+    assert newton._shift >= 1e-4
+    np.testing.assert_array_equal(unstable.data[K.indptr[i]], -K.data[K.indptr[i]])  # not changed in place
+    assert "inertia_correction" not in InflationSettings().parameters()
+    assert InflationSettings(inertia_correction=1e-4).parameters()["inertia_correction"] == 1e-4
