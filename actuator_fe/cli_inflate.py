@@ -56,8 +56,9 @@ def add_arguments(parser) -> None:
                              "solver's; 1.0: at the lock itself)")
     parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
                         help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
-                             "times itself (raised tenfold until stable), so that Newton passes the skin's "
-                             "local snaps (default: off; 1e-4 measured, docs/fe-convergence.md)")
+                             "times itself (raised tenfold until stable), so that Newton stays on stable states "
+                             "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
+                             "before the thirteenth session; docs/fe-convergence.md)")
     parser.add_argument("--threads", type=int, default=0, metavar="N",
                         help="BLAS/PARDISO/numba threads (default 0: the environment's). Runs on one "
                              "thread repeat bitwise; on two, PARDISO's rounding varies from run to run, "
@@ -79,8 +80,8 @@ def _check_args(args) -> None:
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
-    if args.inertia_correction is not None and not (0 < args.inertia_correction < 1):
-        raise UsageError(f"--inertia-correction must lie in (0, 1) (got {args.inertia_correction:g})")
+    if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
+        raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
     if args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
     out = args.out
@@ -168,7 +169,7 @@ def run(args) -> int:
     if args.gent_stop is not None:
         kw["gent_stop_fraction"] = args.gent_stop
     if args.inertia_correction is not None:
-        kw["inertia_correction"] = args.inertia_correction
+        kw["inertia_correction"] = args.inertia_correction or None  # 0: off
     settings = library_settings(**kw)  # the library build's settings: the same curve
     on_step = None
     if args.vtu:

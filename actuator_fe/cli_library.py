@@ -46,8 +46,9 @@ def add_arguments(parser) -> None:
                              "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
     parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
                         help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
-                             "times itself (raised tenfold until stable), so that Newton passes the skin's "
-                             "local snaps (default: off; 1e-4 measured, docs/fe-convergence.md)")
+                             "times itself (raised tenfold until stable), so that Newton stays on stable states "
+                             "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
+                             "before the thirteenth session; docs/fe-convergence.md)")
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
@@ -80,8 +81,8 @@ def run(args) -> int:
         raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
-    if args.inertia_correction is not None and not (0 < args.inertia_correction < 1):
-        raise UsageError(f"--inertia-correction must lie in (0, 1) (got {args.inertia_correction:g})")
+    if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
+        raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
     out = Path(args.out)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
@@ -98,6 +99,8 @@ def run(args) -> int:
             overrides = dict(max_volume_change=args.max_dv, gent_stop_fraction=args.gent_stop,
                              inertia_correction=args.inertia_correction)
             overrides = {k: v for k, v in overrides.items() if v is not None}
+            if overrides.get("inertia_correction") == 0:
+                overrides["inertia_correction"] = None
             settings = library_settings(**overrides) if overrides else None
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,

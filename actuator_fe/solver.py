@@ -175,7 +175,7 @@ class InflationSettings:
         last converged state. False: not when it failed by stalling (only after
         divergence or an inadmissible state).
     inertia_correction : float or None
-        None (default): Newton uses the tangent as it is. A number d0: when a fresh
+        None: Newton uses the tangent as it is. A number d0 (default 1e-4): when a fresh
         factorisation shows more negative eigenvalues than the pressure unknowns and the
         cavity pressure (PARDISO's inertia), the displacement block's stiffness is not
         positive definite on the constraints: the iterate is past a local instability of
@@ -234,7 +234,7 @@ class InflationSettings:
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
     retry_after_stall: bool = True
-    inertia_correction: float | None = None
+    inertia_correction: float | None = 1e-4
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 5

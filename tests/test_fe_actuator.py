@@ -317,5 +317,5 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert newton.n_inertia_corrections >= 1 and newton.solver.inertia()[1] == stable
     assert newton._shift >= 1e-4
     np.testing.assert_array_equal(unstable.data[K.indptr[i]], -K.data[K.indptr[i]])  # not changed in place
-    assert "inertia_correction" not in InflationSettings().parameters()
-    assert InflationSettings(inertia_correction=1e-4).parameters()["inertia_correction"] == 1e-4
+    assert "inertia_correction" not in InflationSettings(inertia_correction=None).parameters()
+    assert InflationSettings().parameters()["inertia_correction"] == 1e-4

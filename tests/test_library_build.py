@@ -251,7 +251,7 @@ def _cli(*args, cwd=REPO):
     (["--out", "x.txt"], "--out"),
     (["--max-dv", "-1"], "--max-dv must be > 0"),
     (["--gent-stop", "0"], "--gent-stop must lie in (0, 1]"),
-    (["--inertia-correction", "1"], "--inertia-correction must lie in (0, 1)"),
+    (["--inertia-correction", "1"], "--inertia-correction must lie in [0, 1)"),
     (["--mesh", "nonesuch", "--thickness", "2"], "unknown mesh preset"),
     (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
 ])
@@ -289,11 +289,11 @@ def test_cli_gent_stop_volume_cap_and_inertia_correction_reach_the_written_libra
     pytest.importorskip("gmsh")
     out = tmp_path / "l.h5"
     r = _cli("--mesh", "coarse", "--thickness", "2", "--max-dv", "0.2", "--gent-stop", "1.0", "--workers", "0",
-             "--inertia-correction", "1e-4", "--no-figures", "--no-progress", "--out", str(out))
+             "--inertia-correction", "0", "--no-figures", "--no-progress", "--out", str(out))
     assert r.returncode == 0, r.stderr
     solver = read_library(out).attrs["solver"]
     assert solver["gent_stop_fraction"] == 1.0 and solver["max_volume_change"] == 0.2
-    assert solver["inertia_correction"] == 1e-4
+    assert "inertia_correction" not in solver  # 0: off, the earlier solver (and its keys)
 
 
 def test_settings_added_later_keep_older_keys_until_used(tmp_path):
