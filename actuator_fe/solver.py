@@ -506,6 +506,16 @@ class _Newton:
         self._anchor_ev = ev
         return ev, rn, None
 
+    def _u_diagonal(self, K) -> np.ndarray:
+        """Positions in ``K.data`` of the displacement block's diagonal (kept while the
+        pattern is the same)."""
+        if self._diagonal is None or self._diagonal[0] is not K.indptr:
+            diag = K.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
+            if not np.array_equal(K.indices[diag], np.flatnonzero(self.is_u)):
+                raise ValueError("the tangent's diagonal is not stored first in every row")
+            self._diagonal = (K.indptr, diag)
+        return self._diagonal[1]
+
     def _factor(self, K, s: InflationSettings) -> bool:
         """Factor ``K`` (slot 0), with the inertia correction of ``s`` (see
         `InflationSettings`); returns whether the factors are of a shifted matrix."""
@@ -513,19 +523,11 @@ class _Newton:
         inertia = self.solver.inertia() if s.inertia_correction is not None else None
         if inertia is None or inertia[1] <= self.n_negative_stable:
             return False
-        if self._diagonal is None or self._diagonal[0] is not K.indptr:
-            diag = K.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
-            if not np.array_equal(K.indices[diag], np.flatnonzero(self.is_u)):
-                raise ValueError("inertia correction: the tangent's diagonal is not stored first in every row")
-            self._diagonal = (K.indptr, diag)
-        diag = self._diagonal[1]
+        diag = self._u_diagonal(K)
         d_u = np.abs(K.data[diag])
         delta = max(s.inertia_correction, self._shift / 3.0)
         for _ in range(12):
-            A = sp.csr_matrix((K.data.copy(), K.indices, K.indptr), shape=K.shape, copy=False)
-            A.has_canonical_format = True
-            A.data[diag] += delta * d_u
-            self.solver.factor(A)
+            self.solver.factor(_diagonal_added(K, diag, delta * d_u))
             self.n_inertia_corrections += 1
             if self.solver.inertia()[1] <= self.n_negative_stable:
                 break
@@ -755,19 +757,12 @@ class _Newton:
         if done is not None:
             return done
         history = [rn]
-        A0 = ev.matrix
-        diag = A0.indptr[:-1][self.is_u]  # every diagonal entry is stored, first in its row
-        if not np.array_equal(A0.indices[diag], np.flatnonzero(self.is_u)):
-            raise ValueError("relax: the tangent's diagonal is not stored first in every row")
-        d_u = np.abs(A0.data[diag])
+        diag = self._u_diagonal(ev.matrix)
+        d_u = np.abs(ev.matrix.data[diag])
         c = float(damping)
         for it in range(1, iterations + 1):
-            K = ev.matrix  # values copied, the pattern's index arrays shared (kept by PARDISO)
-            A = sp.csr_matrix((K.data.copy(), K.indices, K.indptr), shape=K.shape, copy=False)
-            A.has_canonical_format = True
-            A.data[diag] += c * d_u
             try:
-                self.solver.factor(A)
+                self.solver.factor(_diagonal_added(ev.matrix, diag, c * d_u))
             except Exception as exc:
                 self.have_factors = False
                 return False, z, ev, it, history, f"factorisation failed: {exc}"
@@ -795,6 +790,15 @@ class _Newton:
             if rn > s.divergence_factor * history[0]:
                 return False, z, ev, it, history, f"diverging (scaled residual {history[0]:.2e} -> {rn:.2e})"
         return False, z, ev, iterations, history, "no convergence in rescue_iterations"
+
+
+def _diagonal_added(K: sp.csr_matrix, positions: np.ndarray, values: np.ndarray) -> sp.csr_matrix:
+    """``K`` with ``values`` added at ``positions`` of its data: the values copied, the
+    index arrays shared (PARDISO keeps its analysis of them)."""
+    A = sp.csr_matrix((K.data.copy(), K.indices, K.indptr), shape=K.shape, copy=False)
+    A.has_canonical_format = True
+    A.data[positions] += values
+    return A
 
 
 def _safely(newton: _Newton, attempt, z, *args):
@@ -995,7 +999,8 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    solve_s=solver.solve_time_s, n_solve=solver.n_solve,
                    n_anchor_reuses=newton.n_anchor_reuses, n_chord_iterations=newton.n_chord,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
-                   n_relaxed_steps=newton.n_relaxed, n_inertia_corrections=newton.n_inertia_corrections, n_pseudo_transient_steps=newton.n_pseudo_transient,
+                   n_relaxed_steps=newton.n_relaxed, n_inertia_corrections=newton.n_inertia_corrections,
+                   n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)
     return InflationResult(
         volume_change_m3=np.asarray(rec["dv"]) * scale,
