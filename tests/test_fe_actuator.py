@@ -319,3 +319,44 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     np.testing.assert_array_equal(unstable.data[K.indptr[i]], -K.data[K.indptr[i]])  # not changed in place
     assert "inertia_correction" not in InflationSettings(inertia_correction=None).parameters()
     assert InflationSettings().parameters()["inertia_correction"] == 1e-4
+
+
+def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot():
+    """Coarse t = 2.9 mm to dV = 7: past dV = 5.5 (a local snap of the skin) Newton
+    without the correction converges to equilibria with one unstable mode (one negative
+    eigenvalue beyond the constraints); with it (the default) every converged state is
+    stable, and the two curves agree before the spot."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver, pardiso_available
+    from actuator_fe.solver import _Newton
+
+    if not pardiso_available():
+        pytest.skip("the inertia needs PARDISO")
+    tagged = load_committed_mesh("actuator_t2.9_half_coarse")
+    runs = {}
+    for ic in (None, InflationSettings().inertia_correction):
+        states = []
+        s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, inertia_correction=ic)
+        r = inflate(tagged, MATERIALS, s, on_step=lambda pb, z, info: states.append((info["dV"], z.copy())))
+        assert r.stop_reason == "max_volume_reached"
+        runs[ic] = (r, states)
+    pb = MixedProblem(tagged, MATERIALS, intorder=InflationSettings().quadrature_order)
+    newton = _Newton(pb, InflationSettings(), SymmetricSolver())
+    v0 = pb.cavity_volume(pb.zero_state())
+
+    def unstable_modes(dv, z):
+        newton.solver.factor(pb.evaluate(z, v0 + dv * V0_M3 / 2).matrix)
+        return newton.solver.inertia()[1] - newton.n_negative_stable
+
+    (plain, plain_states), (corrected, corrected_states) = runs.values()
+    assert plain.timings["n_inertia_corrections"] == 0 < corrected.timings["n_inertia_corrections"]
+    late = lambda states: [(dv, z) for dv, z in states if dv > 5.0]  # noqa: E731
+    modes_plain = [unstable_modes(dv, z) for dv, z in late(plain_states)]
+    modes_corrected = [unstable_modes(dv, z) for dv, z in late(corrected_states)]
+    print(f"\nunstable modes past dV = 5: without the correction {modes_plain}, with it {modes_corrected}; "
+          f"{corrected.timings['n_inertia_corrections']} corrections")
+    assert max(modes_plain) == 1 and max(modes_corrected) == 0
+    # the same steps and states up to the spot
+    n = 14  # dV = 5.039
+    np.testing.assert_allclose(plain.volume_change_m3[:n + 1], corrected.volume_change_m3[:n + 1])
+    np.testing.assert_allclose(plain.pressure_Pa[:n + 1], corrected.pressure_Pa[:n + 1], rtol=1e-6)

@@ -34,9 +34,11 @@ def test_provenance_says_how_it_was_built(lib, path):
     if path == SHIPPED:
         assert a["mesh"]["preset"] == "library" and a["solver"]["gent_stop_fraction"] == 0.98
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library"].parameters())
+        assert a["solver"]["inertia_correction"] == 1e-4  # the thirteenth session's solver
     else:  # built at commit 70322a7, where `library-edges` was named `library`
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library-edges"].parameters())
         assert a["solver"]["gent_stop_fraction"] == 1.0
+        assert "inertia_correction" not in a["solver"]  # before the inertia correction
     assert a["geometry"]["length_m"] == pytest.approx(0.075)
     assert a["materials"]["ecoflex"]["shear_modulus_Pa"] == pytest.approx(19.43e3)
     assert a["materials"]["elite"]["shear_modulus_Pa"] == pytest.approx(0.375e6)
@@ -66,9 +68,10 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
     spacing, 0.71 mm) within 2 % of its range, over the range both neighbours cover.
-    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.30 %,
-    K 1.39 %; on the edges library P 0.35 %, K 0.95 % (the 22-thickness library meshed
-    per thickness of the third session: P 1.16 %, K 4.37 %)."""
+    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.29 %,
+    K 1.05 % (0.30 % and 1.39 % before the inertia correction, over a shorter range); on
+    the edges library P 0.35 %, K 0.95 % (the 22-thickness library meshed per thickness
+    of the third session: P 1.16 %, K 4.37 %)."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     print(f"\nleave-one-out: max P {max(e.P_rel for e in errs):.2%}, max K {max(e.K_rel for e in errs):.2%}")
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
