@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.cli_base import UsageError
+from actuator_fe.cli_solver import add_solver_arguments, solver_overrides
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 from actuator_fe.meshing import PRESETS
 
@@ -47,18 +48,9 @@ def add_arguments(parser) -> None:
                       help="half model y >= 0 with a symmetry plane (default)")
     half.add_argument("--full", dest="half", action="store_false", help="full model")
     parser.add_argument("--vtu", action="store_true", help="also write ParaView .vtu files per step and a .pvd")
-    parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
-                        help="largest normalised volume change dv/v0 (default: none below the Gent limit; the solver guards at 60)")
+    add_solver_arguments(parser)
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
-    parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
-                        help="stop where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
-                             "solver's; 1.0: at the lock itself)")
-    parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
-                        help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
-                             "times itself (raised tenfold until stable), so that Newton stays on stable states "
-                             "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
-                             "before the thirteenth session; docs/fe-convergence.md)")
     parser.add_argument("--threads", type=int, default=0, metavar="N",
                         help="BLAS/PARDISO/numba threads (default 0: the environment's). Runs on one "
                              "thread repeat bitwise; on two, PARDISO's rounding varies from run to run, "
@@ -66,7 +58,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
-def _check_args(args) -> None:
+def _check_args(args) -> dict:
+    """Check the arguments (`UsageError` names a bad one) and create ``--out``; returns
+    the solver options' `InflationSettings` overrides."""
     if not (math.isfinite(args.thickness) and 1.5 <= args.thickness <= 4.0):
         raise UsageError(f"--thickness must be in [1.5, 4.0] mm (got {args.thickness:g})")
     mesh_path = Path(args.mesh)
@@ -74,14 +68,9 @@ def _check_args(args) -> None:
         raise UsageError(f"--mesh must be one of {', '.join(PRESET_NAMES)} or a .msh file (got {args.mesh!r})")
     if mesh_path.suffix == ".msh" and not mesh_path.is_file():
         raise UsageError(f"--mesh file {args.mesh} does not exist")
-    if args.max_dv is not None and not (args.max_dv > 0):
-        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
+    overrides = solver_overrides(args)
     if not (args.k_stop > 0):
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
-    if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
-        raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
-    if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
-        raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
     if args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
     out = args.out
@@ -93,6 +82,7 @@ def _check_args(args) -> None:
         raise UsageError(f"--out {out} cannot be created ({exc.strerror})") from None
     if not os.access(out, os.W_OK | os.X_OK):
         raise UsageError(f"--out {out} is not writable")
+    return overrides
 
 
 def _load_mesh(args):
@@ -155,7 +145,7 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
 
 
 def run(args) -> int:
-    _check_args(args)
+    overrides = _check_args(args)
     from actuator_fe.build import library_settings, limit_threads
 
     limit_threads(args.threads)
@@ -163,13 +153,7 @@ def run(args) -> int:
     from actuator_fe.solver import inflate
 
     tagged = _load_mesh(args)
-    kw = dict(curvature_stop=args.k_stop)
-    if args.max_dv is not None:
-        kw["max_volume_change"] = args.max_dv
-    if args.gent_stop is not None:
-        kw["gent_stop_fraction"] = args.gent_stop
-    if args.inertia_correction is not None:
-        kw["inertia_correction"] = args.inertia_correction or None  # 0: off
+    kw = dict(curvature_stop=args.k_stop, **overrides)
     settings = library_settings(**kw)  # the library build's settings: the same curve
     on_step = None
     if args.vtu:

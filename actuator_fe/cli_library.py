@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from .cli_base import UsageError
+from .cli_solver import add_solver_arguments, solver_overrides
 
 HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
         "HDF5 file; resumable, parallel (local processes or a Dask cluster)")
@@ -38,17 +39,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--schedule-from", default="auto", metavar="H5",
                         help="start the tasks longest first by the task times recorded in this library file "
                              "(same mesh preset); 'none': coarse to fine in t (default: --out, if it exists)")
-    parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
-                        help="largest normalised volume change dv/v0 of each curve "
-                             "(default: none, each curve goes on to K = 2 or the Gent limit)")
-    parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
-                        help="end a curve where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
-                             "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
-    parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
-                        help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
-                             "times itself (raised tenfold until stable), so that Newton stays on stable states "
-                             "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
-                             "before the thirteenth session; docs/fe-convergence.md)")
+    add_solver_arguments(parser)
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
@@ -77,12 +68,7 @@ def run(args) -> int:
         raise UsageError(f"--workers must be >= 0 (got {args.workers})")
     if args.threads is not None and args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
-    if args.max_dv is not None and not (args.max_dv > 0):
-        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
-    if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
-        raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
-    if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
-        raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
+    overrides = solver_overrides(args)
     out = Path(args.out)
     if out.suffix not in (".h5", ".hdf5"):
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
@@ -96,11 +82,6 @@ def run(args) -> int:
                                    key=None if args.from_parts == "auto" else args.from_parts,
                                    thicknesses_m=thicknesses, n_grid=args.grid, command=_command_line())
         else:
-            overrides = dict(max_volume_change=args.max_dv, gent_stop_fraction=args.gent_stop,
-                             inertia_correction=args.inertia_correction)
-            overrides = {k: v for k, v in overrides.items() if v is not None}
-            if overrides.get("inertia_correction") == 0:
-                overrides["inertia_correction"] = None
             settings = library_settings(**overrides) if overrides else None
             plan = plan_build(out=out, thicknesses_m=thicknesses, count=args.count, preset=args.mesh,
                               source=args.source, settings=settings, parts_dir=args.parts, n_grid=args.grid,

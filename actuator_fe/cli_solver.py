@@ -1,0 +1,40 @@
+"""The solver options shared by ``actuator_fe inflate`` and ``actuator_fe library``:
+their arguments, their checks and the `InflationSettings` overrides they give."""
+
+from __future__ import annotations
+
+from .cli_base import UsageError
+
+
+def add_solver_arguments(parser) -> None:
+    """``--max-dv``, ``--gent-stop`` and ``--inertia-correction``."""
+    parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
+                        help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
+                             "on to K = 2 or the Gent limit; the solver guards at 60)")
+    parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
+                        help="end a curve where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
+                             "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
+    parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
+                        help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
+                             "times itself (raised tenfold until stable), so that Newton stays on stable states "
+                             "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
+                             "before the thirteenth session; docs/fe-convergence.md)")
+
+
+def solver_overrides(args) -> dict:
+    """The `InflationSettings` fields the options set (none for options not given);
+    raises `UsageError` naming a bad one."""
+    if args.max_dv is not None and not (args.max_dv > 0):
+        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
+    if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
+        raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
+    if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
+        raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
+    out = {}
+    if args.max_dv is not None:
+        out["max_volume_change"] = args.max_dv
+    if args.gent_stop is not None:
+        out["gent_stop_fraction"] = args.gent_stop
+    if args.inertia_correction is not None:
+        out["inertia_correction"] = args.inertia_correction or None  # 0: off
+    return out
