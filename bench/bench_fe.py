@@ -96,7 +96,8 @@ def main(argv=None) -> int:
             ("chord_its", "{:>5d}"), ("corrections", "{:>5d}"),
             ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
             ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
-    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord", "corr",
+    heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord",
+             "corr",
              "curve[s]", "peak[MB]", "ratio", "fullN", "stop", "dV_end", "K_end"]
     print(f"FE benchmark, t = {args.thickness} mm, half model, Newton '{args.newton}', "
           f"settings {overrides or 'default'}, "

@@ -66,7 +66,8 @@ def main(argv=None) -> int:
           f"(converged attempts {ok[0]} in {ok[1]:.1f} s, failed {failed[0]} in {failed[2]} attempts / "
           f"{failed[1]:.1f} s, rescue {rescue[0]} / {rescue[1]:.1f} s), "
           f"{r.timings['n_rescued_steps']} rescued steps, "
-          f"{r.timings['n_inertia_corrections']} inertia corrections, {r.timings['n_factor']} factorisations; stop {r.stop_reason} at dV = {dv[-1]:.3f}, "
+          f"{r.timings['n_inertia_corrections']} inertia corrections, {r.timings['n_factor']} factorisations; "
+          f"stop {r.stop_reason} at dV = {dv[-1]:.3f}, "
           f"K = {r.curvature_per_m[-1] / KAPPA_REF_PER_M:.3f}")
     print(r.message)
     for i in list(range(0, len(dv), 4)) + [len(dv) - 1]:

@@ -17,7 +17,8 @@ from actuator_fe.__main__ import main
     (["--thickness", "2.0", "--mesh", "coarse", "--max-dv", "-1"], "--max-dv must be > 0"),
     (["--thickness", "2.0", "--mesh", "coarse", "--threads", "-1"], "--threads must be >= 0"),
     (["--thickness", "2.0", "--mesh", "coarse", "--gent-stop", "1.5"], "--gent-stop must lie in (0, 1]"),
-    (["--thickness", "2.0", "--mesh", "coarse", "--inertia-correction", "-1"], "--inertia-correction must lie in [0, 1)"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--inertia-correction", "-1"],
+     "--inertia-correction must lie in [0, 1)"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])
