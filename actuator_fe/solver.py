@@ -185,8 +185,14 @@ class InflationSettings:
         the inertia is right (IPOPT's inertia correction; the next start is the last d
         over 3), and the attempt runs without the stall test, for up to
         ``rescue_iterations`` iterations. Needs PARDISO (SuperLU reports no inertia).
-        Counted in ``InflationResult.timings['n_inertia_corrections']`` (extra
-        factorisations).
+        Counted in ``InflationResult.timings['n_inertia_corrections']`` (the
+        factorisations of shifted tangents).
+    inertia_probe_every : int
+        Within a run of shifted factorisations in one attempt, the unshifted tangent is
+        factored first (to see whether its inertia is right again) only at every k-th
+        iteration of the run; the others factor the shifted tangent straight away.
+        1: at every iteration (IPOPT's rule, two factorisations per corrected
+        iteration); 0: never again in that attempt.
     gent_stop_fraction : float
         Stop when ``(I1bar - 3)/Jm`` reaches this anywhere in a Gent material.
     predictor : {'secant', 'none'}
@@ -235,6 +241,7 @@ class InflationSettings:
     stall_accept_tol: float | None = None
     retry_after_stall: bool = True
     inertia_correction: float | None = 1e-4
+    inertia_probe_every: int = 1
     gent_stop_fraction: float = 0.98
     predictor: str = "secant"
     quadrature_order: int = 5
@@ -260,6 +267,8 @@ class InflationSettings:
             del out["retry_after_stall"]
         if out["chord_below"] is None:
             del out["chord_below"]
+        if out["inertia_correction"] is None or out["inertia_probe_every"] == 1:
+            del out["inertia_probe_every"]  # 1: the correction as the thirteenth session made it
         if out["inertia_correction"] is None:
             del out["inertia_correction"]
         return out
@@ -319,6 +328,8 @@ class InflationSettings:
         if self.inertia_correction is not None and not (
                 isinstance(self.inertia_correction, (int, float)) and 0.0 < self.inertia_correction < 1.0):
             raise ValueError("InflationSettings: `inertia_correction` must be None or in (0, 1)")
+        if not (isinstance(self.inertia_probe_every, int) and self.inertia_probe_every >= 0):
+            raise ValueError("InflationSettings: `inertia_probe_every` must be an integer >= 0")
         if not 0.0 < self.refresh_ratio < 1.0:
             raise ValueError("InflationSettings: `refresh_ratio` must lie in (0, 1)")
         if self.predictor not in ("secant", "none"):
@@ -516,13 +527,18 @@ class _Newton:
             self._diagonal = (K.indptr, diag)
         return self._diagonal[1]
 
-    def _factor(self, K, s: InflationSettings) -> bool:
+    def _factor(self, K, s: InflationSettings, probe: bool = True) -> bool:
         """Factor ``K`` (slot 0), with the inertia correction of ``s`` (see
-        `InflationSettings`); returns whether the factors are of a shifted matrix."""
-        self.solver.factor(K)
-        inertia = self.solver.inertia() if s.inertia_correction is not None else None
-        if inertia is None or inertia[1] <= self.n_negative_stable:
+        `InflationSettings`); returns whether the factors are of a shifted matrix.
+        Without ``probe`` the unshifted ``K`` is not factored first: the first
+        factorisation is the shifted one."""
+        if s.inertia_correction is None:
+            self.solver.factor(K)
             return False
+        if probe:
+            self.solver.factor(K)
+            if self.solver.inertia()[1] <= self.n_negative_stable:
+                return False
         diag = self._u_diagonal(K)
         d_u = np.abs(K.data[diag])
         delta = max(s.inertia_correction, self._shift / 3.0)
@@ -613,6 +629,7 @@ class _Newton:
             return False, z, ev, it, history, msg
         slot = 0  # the factor set of this attempt's latest factorisation
         snapping = False  # an inertia correction has been needed (no stall test, more iterations)
+        shifted_run = 0  # consecutive factorisations of a shifted tangent
         it = 0
         while it < (max(max_its, s.rescue_iterations) if snapping else max_its):
             it += 1
@@ -621,12 +638,16 @@ class _Newton:
                 fresh, slot = True, 1
             elif refresh:
                 evk = self.with_tangent(ev, z, vt)
+                probe = (shifted_run == 0 or (s.inertia_probe_every > 0
+                                              and shifted_run % s.inertia_probe_every == 0))
                 try:
-                    snapping |= self._factor(evk.matrix, s)
+                    shifted = self._factor(evk.matrix, s, probe)
                 except Exception as exc:  # PARDISO errors, singular factors
                     self.have_factors = False
                     return False, z, ev, it, history, f"factorisation failed: {exc}"
                 self.have_factors, fresh, slot = True, True, 0
+                snapping |= shifted
+                shifted_run = shifted_run + 1 if shifted else 0
             elif not modified:  # a chord step
                 self.n_chord += 1
             dz = self.solver.solve(-ev.residual, slot=slot)

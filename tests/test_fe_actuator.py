@@ -88,7 +88,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(retry_after_stall=1), dict(pseudo_transient_increments=(0.1, 0.0)),
                                  dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
                                  dict(chord_below=1.0), dict(inertia_correction=0.0),
-                                 dict(inertia_correction=1.0), dict(inertia_correction="1e-4")])
+                                 dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
+                                 dict(inertia_probe_every=-1), dict(inertia_probe_every=1.5)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -317,8 +318,18 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert newton.n_inertia_corrections >= 1 and newton.solver.inertia()[1] == stable
     assert newton._shift >= 1e-4
     np.testing.assert_array_equal(unstable.data[K.indptr[i]], -K.data[K.indptr[i]])  # not changed in place
+    # without the probe the first factorisation is already the shifted one
+    n_factor, n_corr = newton.solver.n_factor, newton.n_inertia_corrections
+    assert newton._factor(unstable, s, probe=False) is True
+    assert newton.solver.n_factor - n_factor == newton.n_inertia_corrections - n_corr >= 1
+    assert newton.solver.inertia()[1] == stable
     assert "inertia_correction" not in InflationSettings(inertia_correction=None).parameters()
     assert InflationSettings().parameters()["inertia_correction"] == 1e-4
+    # the probe's default (every iteration) keeps the thirteenth session's key
+    assert "inertia_probe_every" not in InflationSettings().parameters()
+    assert InflationSettings(inertia_probe_every=2).parameters()["inertia_probe_every"] == 2
+    assert "inertia_probe_every" not in InflationSettings(inertia_correction=None,
+                                                          inertia_probe_every=2).parameters()
 
 
 def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot():
