@@ -318,6 +318,10 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert newton.n_inertia_corrections >= 1 and newton.solver.inertia()[1] == stable
     assert newton._shift >= 1e-4
     np.testing.assert_array_equal(unstable.data[K.indptr[i]], -K.data[K.indptr[i]])  # not changed in place
+    # SuperLU reports no inertia: the tangent is factored as it is
+    plain = _Newton(pb, s, SymmetricSolver("superlu"))
+    assert plain.solver.inertia() is None
+    assert plain._factor(unstable, s) is False and plain.n_inertia_corrections == 0
     # without the probe the first factorisation is already the shifted one
     n_factor, n_corr = newton.solver.n_factor, newton.n_inertia_corrections
     assert newton._factor(unstable, s, probe=False) is True
