@@ -132,3 +132,24 @@ def test_gent_limit_stops_the_curve():
     pex = gent_sphere_pressure(la[far], RATIO, G, jm)
     assert far.sum() >= 4
     assert np.max(np.abs(r.pressure_Pa[far] - pex) / pex.max()) < 0.02
+
+
+def test_superlu_fallback_gives_the_pardiso_curve():
+    """Without PARDISO (no inertia to check) the solver falls back to SuperLU with the
+    default settings, inertia correction included, and traces the same curve."""
+    from actuator_fe.linsolve import pardiso_available
+
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    s = InflationSettings(max_volume_change=3.0, initial_increment=0.2, max_increment=1.0,
+                          linear_solver="superlu")
+    r = inflate(tm, {"solid": _material("neo-hookean")}, s)
+    assert r.success and r.timings["linear_solver"] == "superlu"
+    assert r.timings["n_inertia_corrections"] == 0
+    la = np.cbrt(r.cavity_volume_m3 / r.cavity_volume_m3[0])
+    p_peak = neo_hookean_sphere_pressure(np.linspace(1.0, 3.0, 2001), RATIO, G).max()
+    assert np.max(np.abs(r.pressure_Pa - _exact("neo-hookean", la))) / p_peak < 0.05
+    if pardiso_available():
+        ref = inflate(tm, {"solid": _material("neo-hookean")},
+                      InflationSettings(max_volume_change=3.0, initial_increment=0.2, max_increment=1.0))
+        np.testing.assert_allclose(r.volume_change_m3, ref.volume_change_m3, rtol=1e-9)
+        np.testing.assert_allclose(r.pressure_Pa, ref.pressure_Pa, rtol=1e-6)
