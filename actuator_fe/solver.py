@@ -532,9 +532,12 @@ class _Newton:
         `InflationSettings`); returns whether the factors are of a shifted matrix.
         Without ``probe`` the unshifted ``K`` is not factored first: the first
         factorisation is the shifted one."""
-        if probe or s.inertia_correction is None:
+        if s.inertia_correction is None:
             self.solver.factor(K)
-            inertia = self.solver.inertia() if s.inertia_correction is not None else None
+            return False
+        if probe:
+            self.solver.factor(K)
+            inertia = self.solver.inertia()
             if inertia is None or inertia[1] <= self.n_negative_stable:  # None: SuperLU, no inertia
                 return False
         diag = self._u_diagonal(K)

@@ -10,6 +10,7 @@ the geometric error is O(h^2)).
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -140,16 +141,14 @@ def test_superlu_fallback_gives_the_pardiso_curve():
     from actuator_fe.linsolve import pardiso_available
 
     tm = load_committed_mesh("shell_octant_ratio1.5_level1")
-    s = InflationSettings(max_volume_change=3.0, initial_increment=0.2, max_increment=1.0,
-                          linear_solver="superlu")
-    r = inflate(tm, {"solid": _material("neo-hookean")}, s)
+    s = replace(SETTINGS, max_volume_change=3.0)
+    r = inflate(tm, {"solid": _material("neo-hookean")}, replace(s, linear_solver="superlu"))
     assert r.success and r.timings["linear_solver"] == "superlu"
     assert r.timings["n_inertia_corrections"] == 0
     la = np.cbrt(r.cavity_volume_m3 / r.cavity_volume_m3[0])
     p_peak = neo_hookean_sphere_pressure(np.linspace(1.0, 3.0, 2001), RATIO, G).max()
     assert np.max(np.abs(r.pressure_Pa - _exact("neo-hookean", la))) / p_peak < 0.05
     if pardiso_available():
-        ref = inflate(tm, {"solid": _material("neo-hookean")},
-                      InflationSettings(max_volume_change=3.0, initial_increment=0.2, max_increment=1.0))
+        ref = inflate(tm, {"solid": _material("neo-hookean")}, s)
         np.testing.assert_allclose(r.volume_change_m3, ref.volume_change_m3, rtol=1e-9)
         np.testing.assert_allclose(r.pressure_Pa, ref.pressure_Pa, rtol=1e-6)
