@@ -125,6 +125,9 @@ class Evaluation:
         Smallest J at the quadrature points.
     gent_fraction : float
         Largest ``(I1bar - 3)/Jm`` over the Gent subdomains.
+    energy : float
+        The Lagrangian ``L`` (module docstring) at the state [J]; its gradient is the
+        residual. NaN when inadmissible.
     """
 
     residual: np.ndarray
@@ -133,6 +136,7 @@ class Evaluation:
     admissible: bool
     min_J: float
     gent_fraction: float
+    energy: float = np.nan
     # per material part, (F, p, d1, d2) at the quadrature points of a residual-only
     # evaluation (compiled kernels), from which
     # `MixedProblem.with_tangent` forms the matrix without evaluating the state again
@@ -336,6 +340,7 @@ class MixedProblem:
         R = np.zeros(self.n_total)
         mats, points = [], []
         min_J, gent_frac, admissible = np.inf, 0.0, True
+        energy = 0.0
         fused = HAVE_NUMBA and self.fused_kernels
         for part in self.parts:
             is_gent = isinstance(part.material, Gent)
@@ -358,7 +363,7 @@ class MixedProblem:
                     admissible = False
                     break
             if fused:
-                _, d1, d2 = part.material.energy_derivatives(i1bar)
+                psi, d1, d2 = part.material.energy_derivatives(i1bar)
                 ru, rp = mixed_residual(F, J, p, d1, part.dx, part.grads, part.pvalues,
                                         part.material.inverse_bulk_modulus)
             else:
@@ -366,6 +371,9 @@ class MixedProblem:
                 resp = point_response(part.material, F, p, tangent=tangent)
                 ru = np.einsum("cJeq,nJeq->enc", resp.stress * part.dx, part.grads).reshape(-1, 30)
                 rp = np.einsum("eq,aeq->ea", resp.constraint * part.dx, part.pvalues)
+                psi = resp.energy
+            inv_k = part.material.inverse_bulk_modulus
+            energy += float(np.sum((psi + p * (J - 1.0) - (0.5 * inv_k) * p * p) * part.dx))
             R += np.bincount(part.udofs.ravel(), weights=ru.ravel(), minlength=self.n_total)
             R += np.bincount(part.pdofs.ravel(), weights=rp.ravel(), minlength=self.n_total)
             if fused and tangent:
@@ -393,7 +401,8 @@ class MixedProblem:
         if tangent:
             mats += [Hu, -g]
             matrix = self.pattern.assemble(mats)
-        return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac,
+        energy -= pc * (V - target_volume)
+        return Evaluation(R[self.free], matrix, V, True, min_J, gent_frac, energy,
                           points=points if fused and not tangent else None)
 
     def _material_blocks(self, part: _Part, F, p, d1, d2) -> list:

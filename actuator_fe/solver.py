@@ -48,6 +48,7 @@ __all__ = ["inflate", "InflationSettings", "InflationResult", "StopReason", "REF
 
 #: First word of the message of an attempt abandoned for stalling (`retry_after_stall`).
 _STALLED = "stalled"
+_MERIT_ABOVE = 1e-4  # the merit search works above this scaled residual, the residual search below
 
 #: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
 REFERENCE_CURVATURE_PER_M = math.pi / 0.075
@@ -152,13 +153,22 @@ class InflationSettings:
         and its scaled residual is below this factor times the current one (the
         scaled norm mixes units, so strict decrease would stall good steps); steps with
         reused factors must decrease it.
-    line_search : {'residual', 'projected'}
+    line_search : {'residual', 'projected', 'merit'}
         'residual': halve the step of a fresh Newton iteration until the scaled
         residual is below ``residual_growth`` times the current one. 'projected': the
         step length where the residual projected on the Newton direction,
         g(a) = dz . R(z + a dz) (the slope of the Lagrangian along dz, in energy units
         for every unknown), has fallen to ``line_search_ratio`` |g(0)|, by safeguarded
         regula falsi when g changes sign in (0, 1]; the full step otherwise.
+        'merit': backtracking (Armijo) on the augmented Lagrangian ``L + rho/2 |c|^2``
+        (`_Newton._merit_search`), above a scaled residual of 1e-4 (the residual search
+        below, where the decrease of L is lost in rounding).
+    snap_line_search : {'residual', 'projected', 'merit'}
+        The search of the fresh iterations of an attempt once it has needed an inertia
+        correction (a snap); 'residual' (default): as ``line_search``. With 'merit' the
+        corrected iterates descend the energy on the constraints, so they head for a
+        stable state rather than any equilibrium (fourteenth session's lead; measured in
+        docs/fe-convergence.md, "Fifteenth session").
     line_search_ratio : float
         Acceptance ratio of the projected search (0.8 is FEAP's and Abaqus' default).
     line_search_steps : int
@@ -236,6 +246,7 @@ class InflationSettings:
     max_backtracks: int = 8
     residual_growth: float = 10.0
     line_search: str = "residual"
+    snap_line_search: str = "residual"
     line_search_ratio: float = 0.8
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
@@ -261,6 +272,8 @@ class InflationSettings:
             del out["rescue_line_searches"]
         if not out["pseudo_transient_increments"]:  # then its damping is inert
             del out["pseudo_transient_increments"], out["pseudo_transient_damping"]
+        if out["snap_line_search"] == "residual":
+            del out["snap_line_search"]
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
         if out["retry_after_stall"]:
@@ -306,9 +319,12 @@ class InflationSettings:
             raise ValueError("InflationSettings: `residual_growth` must be >= 1")
         if not (isinstance(self.max_backtracks, int) and self.max_backtracks >= 0):
             raise ValueError("InflationSettings: `max_backtracks` must be an integer >= 0")
-        if self.line_search not in ("residual", "projected"):
-            raise ValueError(f"InflationSettings: `line_search` must be 'residual' or 'projected', "
+        if self.line_search not in ("residual", "projected", "merit"):
+            raise ValueError(f"InflationSettings: `line_search` must be 'residual', 'projected' or 'merit', "
                              f"got {self.line_search!r}")
+        if self.snap_line_search not in ("residual", "projected", "merit"):
+            raise ValueError(f"InflationSettings: `snap_line_search` must be 'residual', 'projected' or 'merit', "
+                             f"got {self.snap_line_search!r}")
         if not 0.0 < self.line_search_ratio < 1.0:
             raise ValueError("InflationSettings: `line_search_ratio` must lie in (0, 1)")
         if not (isinstance(self.line_search_steps, int) and self.line_search_steps >= 1):
@@ -502,7 +518,9 @@ class _Newton:
         if kept is not None:
             residual = kept.residual.copy()
             residual[self.k_pc] = -(kept.volume - vt)  # as `MixedProblem.evaluate` forms it
-            ev = replace(kept, residual=residual)
+            pc = float(z[self.pb.pc_index])  # the Lagrangian's -p_c (V - V_t) = p_c * residual[k_pc]
+            energy = kept.energy + pc * (residual[self.k_pc] - kept.residual[self.k_pc])
+            ev = replace(kept, residual=residual, energy=energy)
         ev, rn, done = self._start(z, vt, v0, s, tangent=True, ev=ev)
         if done is not None:
             return ev, rn, done
@@ -631,6 +649,7 @@ class _Newton:
         slot = 0  # the factor set of this attempt's latest factorisation
         snapping = False  # an inertia correction has been needed (no stall test, more iterations)
         shifted_run = 0  # consecutive factorisations of a shifted tangent
+        rho = 0.0  # the merit search's penalty on the constraints (grows only)
         it = 0
         while it < (max(max_its, s.rescue_iterations) if snapping else max_its):
             it += 1
@@ -654,10 +673,18 @@ class _Newton:
             dz = self.solver.solve(-ev.residual, slot=slot)
             self.n_iterations += 1
             alpha, accepted, evt, rnt = 1.0, False, None, np.inf
-            if fresh and s.line_search == "projected" and np.all(np.isfinite(dz)):
+            search = s.snap_line_search if snapping and s.snap_line_search != "residual" else s.line_search
+            if search == "merit" and rn < _MERIT_ABOVE:
+                search = "residual"  # the Lagrangian's decrease is lost in rounding there
+            if fresh and search == "projected" and np.all(np.isfinite(dz)):
                 found = self._projected_search(z, dz, ev, vt, s)
                 if found is not None:
                     alpha, zt, evt = found
+                    rnt, accepted = self.norm(evt, v0), True
+            elif fresh and search == "merit" and np.all(np.isfinite(dz)):
+                found = self._merit_search(z, dz, ev, vt, v0, s, rho)
+                if found is not None:
+                    alpha, zt, evt, rho = found
                     rnt, accepted = self.norm(evt, v0), True
             elif np.all(np.isfinite(dz)):
                 for _ in range(s.max_backtracks + 1 if fresh else 1):
@@ -677,8 +704,9 @@ class _Newton:
                 if not fresh:  # stale factors: refresh them and try again
                     refresh = True
                     continue
-                detail = ("non-finite correction" if evt is None else
-                          "inadmissible states" if not evt.admissible else "no decrease of the residual")
+                detail = ("non-finite correction" if not np.all(np.isfinite(dz)) else
+                          "no descent of the merit function" if search == "merit" else
+                          "inadmissible states" if evt is None or not evt.admissible else "no decrease of the residual")
                 return relaxed(it, f"line search failed ({detail})")
             contraction = rnt / rn
             z, ev, rn = zt, evt, rnt
@@ -703,6 +731,43 @@ class _Newton:
                                and (fresh or contraction <= s.refresh_ratio))
         return relaxed(it, "no convergence in max_newton_iterations")
 
+
+    def _constraint_norm2(self, ev, v0) -> float:
+        r = ev.residual
+        return float(np.sum((r[self.is_p] / self.solid_volume) ** 2)) + float(np.sum((r[self.is_c] / v0) ** 2))
+
+    def _merit_search(self, z, dz, ev, vt, v0, s, rho):
+        """Backtracking (Armijo) on the augmented Lagrangian phi = L + rho/2 |c|^2.
+
+        ``c`` are the constraint rows of the residual (pressure equations over the solid
+        volume, volume equation over the cavity volume). The step satisfies their
+        linearisation, so phi'(0) = R . dz - rho |c|^2; rho is raised (to 2 R . dz / |c|^2)
+        when that is not negative. With factors of correct inertia (the reduced Hessian
+        positive definite) dz then descends phi, so the iterates head for a minimum of the
+        energy on the constraints, a stable state, not for any equilibrium. Returns
+        (a, z_a, evaluation, rho) or None when no admissible trial decreases phi enough."""
+        free = self.pb.free
+        c2 = self._constraint_norm2(ev, v0)
+        g0 = float(ev.residual @ dz)
+        if g0 > 0.0:
+            if not c2 > 0.0:
+                return None
+            rho = max(rho, 2.0 * g0 / c2)
+        slope = g0 - rho * c2
+        if not slope < 0.0:
+            return None
+        phi0 = ev.energy + 0.5 * rho * c2
+        a = 1.0
+        for _ in range(s.max_backtracks + 1):
+            zt = z.copy()
+            zt[free] += a * dz
+            evt = self.evaluate(zt, vt, tangent=False)
+            if evt.admissible:
+                phi = evt.energy + 0.5 * rho * self._constraint_norm2(evt, v0)
+                if phi <= phi0 + 1e-4 * a * slope or self.norm(evt, v0) < s.residual_tol:
+                    return a, zt, evt, rho
+            a *= 0.5
+        return None
 
     def _projected_search(self, z, dz, ev, vt, s):
         """Step length along ``dz`` by the projected residual g(a) = dz . R(z + a dz).

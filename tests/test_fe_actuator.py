@@ -89,7 +89,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
                                  dict(chord_below=1.0), dict(inertia_correction=0.0),
                                  dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
-                                 dict(inertia_probe_every=-1), dict(inertia_probe_every=1.5)])
+                                 dict(inertia_probe_every=-1), dict(inertia_probe_every=1.5),
+                                 dict(snap_line_search="wolfe")])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -331,6 +332,8 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert InflationSettings().parameters()["inertia_correction"] == 1e-4
     # the probe's default (every iteration) keeps the thirteenth session's key
     assert "inertia_probe_every" not in InflationSettings().parameters()
+    assert "snap_line_search" not in InflationSettings().parameters()
+    assert InflationSettings(snap_line_search="merit").parameters()["snap_line_search"] == "merit"
     assert InflationSettings(inertia_probe_every=2).parameters()["inertia_probe_every"] == 2
     assert "inertia_probe_every" not in InflationSettings(inertia_correction=None,
                                                           inertia_probe_every=2).parameters()
@@ -375,3 +378,13 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     n = 14  # dV = 5.039
     np.testing.assert_allclose(plain.volume_change_m3[:n + 1], corrected.volume_change_m3[:n + 1])
     np.testing.assert_allclose(plain.pressure_Pa[:n + 1], corrected.pressure_Pa[:n + 1], rtol=1e-6)
+    # the merit search in the corrected attempts reaches the same (stable) state at dV = 7
+    merit_states = []
+    s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, snap_line_search="merit")
+    merit = inflate(tagged, MATERIALS, s, on_step=lambda pb, z, info: merit_states.append((info["dV"], z.copy())))
+    modes_merit = [unstable_modes(dv, z) for dv, z in late(merit_states)]
+    print(f"merit search in the corrected attempts: unstable modes {modes_merit}, "
+          f"{merit.timings['n_factor']} factorisations against {corrected.timings['n_factor']}")
+    assert merit.stop_reason == "max_volume_reached" and max(modes_merit) == 0
+    assert merit.pressure_Pa[-1] == pytest.approx(corrected.pressure_Pa[-1], rel=1e-6)
+    assert merit.curvature_per_m[-1] == pytest.approx(corrected.curvature_per_m[-1], rel=1e-5)

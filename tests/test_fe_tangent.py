@@ -61,6 +61,24 @@ def test_volume_gradient_matches_finite_differences():
     assert np.abs(g - g_fd).max() < 1e-8 * np.abs(g).max()
 
 
+def test_residual_is_the_gradient_of_the_lagrangian():
+    pb = _problem()
+    z = _random_state(pb, seed=3)
+    ev = pb.evaluate(z, 0.5, tangent=False)
+    h = 1e-6
+    grad = np.zeros(pb.n_free)
+    for j in range(pb.n_free):
+        zp, zm = z.copy(), z.copy()
+        zp[pb.free[j]] += h
+        zm[pb.free[j]] -= h
+        grad[j] = (pb.evaluate(zp, 0.5, False).energy - pb.evaluate(zm, 0.5, False).energy) / (2 * h)
+    err = np.abs(grad - ev.residual).max() / np.abs(ev.residual).max()
+    print(f"residual vs FD gradient of the Lagrangian: max relative error {err:.2e}")
+    assert err < 1e-7
+    pb.fused_kernels = False
+    assert abs(pb.evaluate(z, 0.5, False).energy - ev.energy) < 1e-12 * abs(ev.energy)
+
+
 def test_undeformed_volume_of_cube_faces():
     pb = _problem()
     # the three loaded faces of the unit cube, normals out of the solid: V = -|cube|
