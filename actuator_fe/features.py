@@ -3,9 +3,12 @@
 The plateau of the p(dv) curve is where the top layer balloons and the actuator stops
 getting stiffer. Depending on the thickness the FE curve either has a true limit point
 (a first local maximum of p, then a dip) or only flattens into a slowly rising plateau
-before the Gent stiffening. `plateau_pressure` covers both: the first local maximum if
-there is one, else the pressure where the tangent stiffness dp/dv first falls below
-``slope_fraction`` of its initial (small-strain) value.
+before the Gent stiffening. `plateau_pressure` covers both: the first local maximum with
+a dip of at least ``min_dip`` (1 %) of its pressure after it, if there is one, else the
+pressure where the tangent stiffness dp/dv first falls below ``slope_fraction`` of its
+initial (small-strain) value. The dip rule keeps out the small steps of p where the skin
+snaps locally late on a rising curve (0.04 % at t = 2.571 mm, dV = 27.37, in the
+fifteenth session's library), which are not the balloon's limit point.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import numpy as np
 
 #: Default threshold of `plateau_pressure`: 5 % of the small-strain stiffness.
 PLATEAU_SLOPE_FRACTION = 0.05
+#: Smallest relative drop of p after a local maximum for it to count as the plateau.
+PLATEAU_MIN_DIP = 0.01
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,7 +42,17 @@ class Plateau:
     kind: str
 
 
-def plateau_pressure(dv, p, slope_fraction: float = PLATEAU_SLOPE_FRACTION) -> Plateau:
+def _dip_after(p: np.ndarray, i: int) -> float:
+    """Relative drop of p after the local maximum at ``i``, down to its lowest point
+    before p rises above ``p[i]`` again (or the curve ends)."""
+    after = p[i + 1:]
+    above = np.nonzero(after > p[i])[0]
+    low = after[:above[0]] if above.size else after
+    return float((p[i] - low.min()) / abs(p[i])) if low.size and p[i] != 0 else 0.0
+
+
+def plateau_pressure(dv, p, slope_fraction: float = PLATEAU_SLOPE_FRACTION,
+                     min_dip: float = PLATEAU_MIN_DIP) -> Plateau:
     """Plateau pressure of a curve p(dv) given by points from the undeformed state.
 
     Parameters
@@ -48,6 +63,9 @@ def plateau_pressure(dv, p, slope_fraction: float = PLATEAU_SLOPE_FRACTION) -> P
         Pressure [Pa].
     slope_fraction : float
         Stiffness threshold relative to the first segment's slope [1].
+    min_dip : float
+        A local maximum is the plateau only if p falls by at least this fraction of
+        it afterwards [1].
 
     Returns
     -------
@@ -59,9 +77,10 @@ def plateau_pressure(dv, p, slope_fraction: float = PLATEAU_SLOPE_FRACTION) -> P
     p = np.asarray(p, dtype=float)
     if dv.size < 3:
         return Plateau(pressure_Pa=float("nan"), volume_change_m3=float("nan"), kind="not reached")
-    inner = np.nonzero((p[1:-1] >= p[:-2]) & (p[1:-1] > p[2:]))[0]
-    if inner.size:
-        i = inner[0] + 1
+    inner = [i + 1 for i in np.nonzero((p[1:-1] >= p[:-2]) & (p[1:-1] > p[2:]))[0]]
+    limit_points = [i for i in inner if _dip_after(p, i) >= min_dip]
+    if limit_points:
+        i = limit_points[0]
         return Plateau(pressure_Pa=float(p[i]), volume_change_m3=float(dv[i]), kind="local maximum")
     slope = np.diff(p) / np.diff(dv)
     mid = 0.5 * (dv[1:] + dv[:-1])

@@ -470,6 +470,21 @@ def test_plateau_is_the_first_local_maximum_when_there_is_one():
     assert pl.kind == "local maximum" and pl.pressure_Pa == p[i] and pl.volume_change_m3 == dv[i]
 
 
+def test_a_small_late_step_down_is_not_the_plateau():
+    """A local snap of the skin late on a rising curve (p falls by 0.05 %, as at t =
+    2.571 mm, dV = 27.37) leaves the plateau at the slope onset; a dip of 2 % there is a
+    limit point."""
+    from actuator_fe.features import plateau_pressure
+    dv = np.linspace(0, 4, 4001)
+    onset = plateau_pressure(dv, np.tanh(dv))
+    for depth, kind in ((5e-4, onset.kind), (2e-2, "local maximum")):
+        p = np.tanh(dv)
+        p[3001:3011] -= depth * p[3000]  # a step down after dv = 3, then on above p[3000]
+        pl = plateau_pressure(dv, p)
+        assert pl.kind == kind
+        assert pl.volume_change_m3 == (onset.volume_change_m3 if kind == onset.kind else dv[3000])
+
+
 def test_plateau_of_a_monotone_curve_is_the_slope_onset():
     """p = tanh(dv): dp/dv = sech^2(dv) falls to 5 % at dv = acosh(sqrt(20))."""
     from actuator_fe.features import plateau_pressure
