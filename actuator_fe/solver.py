@@ -165,10 +165,12 @@ class InflationSettings:
         below, where the decrease of L is lost in rounding).
     snap_line_search : {'residual', 'projected', 'merit'}
         The search of the fresh iterations of an attempt once it has needed an inertia
-        correction (a snap); 'residual' (default): as ``line_search``. With 'merit' the
+        correction (a snap). 'merit' (default since the fifteenth session): the
         corrected iterates descend the energy on the constraints, so they head for a
-        stable state rather than any equilibrium (fourteenth session's lead; measured in
-        docs/fe-convergence.md, "Fifteenth session").
+        stable state rather than any equilibrium; on the library build six of the eight
+        curves then end at the Gent check instead of a Newton failure, and every curve
+        reaches dV >= 31.37 instead of 27.37 (docs/fe-convergence.md, "Fifteenth
+        session"). 'residual': as ``line_search`` (the solver before).
     line_search_ratio : float
         Acceptance ratio of the projected search (0.8 is FEAP's and Abaqus' default).
     line_search_steps : int
@@ -246,7 +248,7 @@ class InflationSettings:
     max_backtracks: int = 8
     residual_growth: float = 10.0
     line_search: str = "residual"
-    snap_line_search: str = "residual"
+    snap_line_search: str = "merit"
     line_search_ratio: float = 0.8
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
@@ -272,7 +274,7 @@ class InflationSettings:
             del out["rescue_line_searches"]
         if not out["pseudo_transient_increments"]:  # then its damping is inert
             del out["pseudo_transient_increments"], out["pseudo_transient_damping"]
-        if out["snap_line_search"] == "residual":
+        if out["snap_line_search"] == "residual":  # the thirteenth and fourteenth sessions' solver
             del out["snap_line_search"]
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]

@@ -332,8 +332,8 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert InflationSettings().parameters()["inertia_correction"] == 1e-4
     # the probe's default (every iteration) keeps the thirteenth session's key
     assert "inertia_probe_every" not in InflationSettings().parameters()
-    assert "snap_line_search" not in InflationSettings().parameters()
-    assert InflationSettings(snap_line_search="merit").parameters()["snap_line_search"] == "merit"
+    assert InflationSettings().parameters()["snap_line_search"] == "merit"
+    assert "snap_line_search" not in InflationSettings(snap_line_search="residual").parameters()
     assert InflationSettings(inertia_probe_every=2).parameters()["inertia_probe_every"] == 2
     assert "inertia_probe_every" not in InflationSettings(inertia_correction=None,
                                                           inertia_probe_every=2).parameters()
@@ -378,13 +378,15 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     n = 14  # dV = 5.039
     np.testing.assert_allclose(plain.volume_change_m3[:n + 1], corrected.volume_change_m3[:n + 1])
     np.testing.assert_allclose(plain.pressure_Pa[:n + 1], corrected.pressure_Pa[:n + 1], rtol=1e-6)
-    # the merit search in the corrected attempts reaches the same (stable) state at dV = 7
-    merit_states = []
-    s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, snap_line_search="merit")
-    merit = inflate(tagged, MATERIALS, s, on_step=lambda pb, z, info: merit_states.append((info["dV"], z.copy())))
-    modes_merit = [unstable_modes(dv, z) for dv, z in late(merit_states)]
-    print(f"merit search in the corrected attempts: unstable modes {modes_merit}, "
-          f"{merit.timings['n_factor']} factorisations against {corrected.timings['n_factor']}")
-    assert merit.stop_reason == "max_volume_reached" and max(modes_merit) == 0
-    assert merit.pressure_Pa[-1] == pytest.approx(corrected.pressure_Pa[-1], rel=1e-6)
-    assert merit.curvature_per_m[-1] == pytest.approx(corrected.curvature_per_m[-1], rel=1e-5)
+    # the residual search in the corrected attempts (the solver before the fifteenth
+    # session; the default is the merit search) reaches the same stable state at dV = 7
+    residual_states = []
+    s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, snap_line_search="residual")
+    residual = inflate(tagged, MATERIALS, s,
+                       on_step=lambda pb, z, info: residual_states.append((info["dV"], z.copy())))
+    modes_residual = [unstable_modes(dv, z) for dv, z in late(residual_states)]
+    print(f"residual search in the corrected attempts: unstable modes {modes_residual}, "
+          f"{residual.timings['n_factor']} factorisations against {corrected.timings['n_factor']}")
+    assert residual.stop_reason == "max_volume_reached" and max(modes_residual) == 0
+    assert residual.pressure_Pa[-1] == pytest.approx(corrected.pressure_Pa[-1], rel=1e-6)
+    assert residual.curvature_per_m[-1] == pytest.approx(corrected.curvature_per_m[-1], rel=1e-5)

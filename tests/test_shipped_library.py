@@ -7,10 +7,12 @@ with the reason, when a file is absent."""
 import numpy as np
 import pytest
 
+from actuator_fe.build import fe_config, library_settings
 from actuator_fe.features import curve_plateau
 from actuator_fe.library import default_library_path, read_library
 from actuator_fe.loo import leave_one_out
 from actuator_fe.meshing import PRESETS
+from actuator_fe.parts import fingerprint
 
 SHIPPED = default_library_path()
 EDGES = SHIPPED.with_name("actuators-edges.h5")
@@ -35,6 +37,9 @@ def test_provenance_says_how_it_was_built(lib, path):
         assert a["mesh"]["preset"] == "library" and a["solver"]["gent_stop_fraction"] == 0.98
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library"].parameters())
         assert a["solver"]["inertia_correction"] == 1e-4  # the thirteenth session's solver
+        assert a["solver"]["snap_line_search"] == "merit"  # the fifteenth session's
+        # what `make library` builds today: the key of the default configuration
+        assert a["build"]["config_key"] == fingerprint(fe_config("library", library_settings()))
     else:  # built at commit 70322a7, where `library-edges` was named `library`
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library-edges"].parameters())
         assert a["solver"]["gent_stop_fraction"] == 1.0
