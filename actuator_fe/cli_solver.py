@@ -7,7 +7,7 @@ from .cli_base import UsageError
 
 
 def add_solver_arguments(parser) -> None:
-    """``--max-dv``, ``--gent-stop`` and ``--inertia-correction``."""
+    """``--max-dv``, ``--gent-stop``, ``--inertia-correction`` and ``--snap-search``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
@@ -19,6 +19,10 @@ def add_solver_arguments(parser) -> None:
                              "times itself (raised tenfold until stable), so that Newton stays on stable states "
                              "through the skin's local snaps (default 1e-4, the solver's; 0: off, the solver "
                              "before the thirteenth session; docs/fe-convergence.md)")
+    parser.add_argument("--snap-search", default=None, metavar="S",
+                        help="line search of the corrected iterations: 'merit' (default, the solver's: "
+                             "backtracking on the energy, so that they head for a stable state) or 'residual' "
+                             "(the solver of the thirteenth and fourteenth sessions)")
 
 
 def solver_overrides(args) -> dict:
@@ -30,6 +34,8 @@ def solver_overrides(args) -> dict:
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
         raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
+    if args.snap_search is not None and args.snap_search not in ("merit", "residual"):
+        raise UsageError(f"--snap-search must be 'merit' or 'residual' (got {args.snap_search!r})")
     out = {}
     if args.max_dv is not None:
         out["max_volume_change"] = args.max_dv
@@ -37,4 +43,6 @@ def solver_overrides(args) -> dict:
         out["gent_stop_fraction"] = args.gent_stop
     if args.inertia_correction is not None:
         out["inertia_correction"] = args.inertia_correction or None  # 0: off
+    if args.snap_search is not None:
+        out["snap_line_search"] = args.snap_search
     return out

@@ -19,6 +19,8 @@ from actuator_fe.__main__ import main
     (["--thickness", "2.0", "--mesh", "coarse", "--gent-stop", "1.5"], "--gent-stop must lie in (0, 1]"),
     (["--thickness", "2.0", "--mesh", "coarse", "--inertia-correction", "-1"],
      "--inertia-correction must lie in [0, 1)"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--snap-search", "exact"],
+     "--snap-search must be 'merit' or 'residual'"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])
