@@ -8,7 +8,9 @@ a dip of at least ``min_dip`` (1 %) of its pressure after it, if there is one, e
 pressure where the tangent stiffness dp/dv first falls below ``slope_fraction`` of its
 initial (small-strain) value. The dip rule keeps out the small steps of p where the skin
 snaps locally late on a rising curve (0.04 % at t = 2.571 mm, dV = 27.37, in the
-fifteenth session's library), which are not the balloon's limit point.
+fifteenth session's library), which are not the balloon's limit point. It also passes
+over a true limit point whose recorded dip is under 1 % because the curve ends just
+after it; the plateau is then read at the slope onset.
 """
 
 from __future__ import annotations

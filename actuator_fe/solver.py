@@ -267,15 +267,16 @@ class InflationSettings:
         reproduce the older solver (the residual line search, no second rescue pass),
         so that those libraries' keys stay valid."""
         out = asdict(self)
-        if out["line_search"] == "residual":  # then the projected search's knobs are inert
-            for name in ("line_search", "line_search_ratio", "line_search_steps"):
-                del out[name]
+        if out["line_search"] == "residual":
+            del out["line_search"]
+            if out["snap_line_search"] != "projected":  # then the projected search's knobs are inert
+                del out["line_search_ratio"], out["line_search_steps"]
         if tuple(out["rescue_line_searches"]) == ("residual",):
             del out["rescue_line_searches"]
         if not out["pseudo_transient_increments"]:  # then its damping is inert
             del out["pseudo_transient_increments"], out["pseudo_transient_damping"]
-        if out["snap_line_search"] == "residual":  # the thirteenth and fourteenth sessions' solver
-            del out["snap_line_search"]
+        if out["snap_line_search"] == "residual" or out["inertia_correction"] is None:
+            del out["snap_line_search"]  # the thirteenth session's solver, or inert (no corrections)
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
         if out["retry_after_stall"]:
@@ -488,6 +489,8 @@ class _Newton:
         # a stable state's tangent has one negative eigenvalue per constraint row
         self.n_negative_stable = int(np.sum(self.is_p) + np.sum(self.is_c))
         self.n_inertia_corrections = 0
+        self.n_merit_searches = 0  # fresh iterations judged by the merit function
+        self.merit_failure = ""
         self._shift = 0.0  # the last inertia correction's relative shift
         self._diagonal = None  # positions of the displacement block's diagonal in the pattern
 
@@ -707,7 +710,7 @@ class _Newton:
                     refresh = True
                     continue
                 detail = ("non-finite correction" if not np.all(np.isfinite(dz)) else
-                          "no descent of the merit function" if search == "merit" else
+                          self.merit_failure if search == "merit" else
                           "inadmissible states" if evt is None or not evt.admissible else "no decrease of the residual")
                 return relaxed(it, f"line search failed ({detail})")
             contraction = rnt / rn
@@ -747,28 +750,32 @@ class _Newton:
         when that is not negative. With factors of correct inertia (the reduced Hessian
         positive definite) dz then descends phi, so the iterates head for a minimum of the
         energy on the constraints, a stable state, not for any equilibrium. Returns
-        (a, z_a, evaluation, rho) or None when no admissible trial decreases phi enough."""
+        (a, z_a, evaluation, rho) or None when no admissible trial decreases phi enough
+        (the reason in ``merit_failure``). rho only grows within an attempt; where |c| is
+        tiny it can grow large, and phi then mostly measures the constraints."""
         free = self.pb.free
+        self.n_merit_searches += 1
         c2 = self._constraint_norm2(ev, v0)
         g0 = float(ev.residual @ dz)
-        if g0 > 0.0:
-            if not c2 > 0.0:
-                return None
+        if g0 > 0.0 and c2 > 0.0:
             rho = max(rho, 2.0 * g0 / c2)
         slope = g0 - rho * c2
         if not slope < 0.0:
+            self.merit_failure = "not a descent direction of the merit function"
             return None
         phi0 = ev.energy + 0.5 * rho * c2
-        a = 1.0
+        a, admissible = 1.0, False
         for _ in range(s.max_backtracks + 1):
             zt = z.copy()
             zt[free] += a * dz
             evt = self.evaluate(zt, vt, tangent=False)
             if evt.admissible:
+                admissible = True
                 phi = evt.energy + 0.5 * rho * self._constraint_norm2(evt, v0)
                 if phi <= phi0 + 1e-4 * a * slope or self.norm(evt, v0) < s.residual_tol:
                     return a, zt, evt, rho
             a *= 0.5
+        self.merit_failure = "no decrease of the merit function" if admissible else "inadmissible states"
         return None
 
     def _projected_search(self, z, dz, ev, vt, s):
@@ -1089,6 +1096,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
                    n_anchor_reuses=newton.n_anchor_reuses, n_chord_iterations=newton.n_chord,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
                    n_relaxed_steps=newton.n_relaxed, n_inertia_corrections=newton.n_inertia_corrections,
+                   n_merit_searches=newton.n_merit_searches,
                    n_pseudo_transient_steps=newton.n_pseudo_transient,
                    linear_solver=solver.backend)
     return InflationResult(

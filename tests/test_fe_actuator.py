@@ -257,6 +257,30 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     assert anchored.n_chord - n_chord == fresh.n_chord >= 1
 
 
+def test_the_anchors_kept_evaluation_has_the_energy_of_the_new_target():
+    """An attempt from the anchor reuses its evaluation with another target volume: the
+    volume row and the Lagrangian's -p_c (V - V_t) term change with it."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver
+    from actuator_fe.solver import _Newton
+
+    pb = MixedProblem(load_committed_mesh("actuator_t4.0_half_coarse"), MATERIALS)
+    z0 = pb.zero_state()
+    v0 = pb.cavity_volume(z0)
+    s = InflationSettings(volume_scale_m3=V0_M3)
+    newton = _Newton(pb, s, SymmetricSolver())
+    ok, z1, *_ = newton.run(z0, v0 + 0.05 * V0_M3 / 2, v0)
+    assert ok and z1[pb.pc_index] > 0
+    newton.anchor_at(z1)
+    assert newton.run(z1, v0 + 0.08 * V0_M3 / 2, v0)[0]  # keeps z1's evaluation
+    vt = v0 + 0.07 * V0_M3 / 2
+    kept, _, _ = newton._anchored_start(vt, v0, s)
+    assert newton.n_anchor_reuses == 1
+    direct = pb.evaluate(z1, vt, tangent=False)
+    assert kept.energy == pytest.approx(direct.energy, rel=1e-12)
+    np.testing.assert_allclose(kept.residual, direct.residual, rtol=0, atol=1e-12 * np.abs(direct.residual).max())
+
+
 def test_chord_steps_reach_the_same_states_with_fewer_factorisations(half_t4):
     """Full Newton's last iterations on the attempt's latest factors (``chord_below``,
     the default) converge to the same states as fresh tangents throughout."""
@@ -334,6 +358,9 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
     assert "inertia_probe_every" not in InflationSettings().parameters()
     assert InflationSettings().parameters()["snap_line_search"] == "merit"
     assert "snap_line_search" not in InflationSettings(snap_line_search="residual").parameters()
+    assert "snap_line_search" not in InflationSettings(inertia_correction=None).parameters()  # inert then
+    assert "line_search_ratio" not in InflationSettings().parameters()
+    assert InflationSettings(snap_line_search="projected").parameters()["line_search_ratio"] == 0.8
     assert InflationSettings(inertia_probe_every=2).parameters()["inertia_probe_every"] == 2
     assert "inertia_probe_every" not in InflationSettings(inertia_correction=None,
                                                           inertia_probe_every=2).parameters()
@@ -388,5 +415,7 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     print(f"residual search in the corrected attempts: unstable modes {modes_residual}, "
           f"{residual.timings['n_factor']} factorisations against {corrected.timings['n_factor']}")
     assert residual.stop_reason == "max_volume_reached" and max(modes_residual) == 0
+    assert residual.timings["n_merit_searches"] == 0 < corrected.timings["n_merit_searches"]
+    assert plain.timings["n_merit_searches"] == 0  # no corrections, no snapping attempts
     assert residual.pressure_Pa[-1] == pytest.approx(corrected.pressure_Pa[-1], rel=1e-6)
     assert residual.curvature_per_m[-1] == pytest.approx(corrected.curvature_per_m[-1], rel=1e-5)

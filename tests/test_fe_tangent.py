@@ -5,6 +5,7 @@ finite differences too."""
 import numpy as np
 
 from actuator_fe.assembly import MixedProblem
+from actuator_fe.kernels import HAVE_NUMBA
 from actuator_fe.materials import Gent, NeoHookean
 from fe_helpers import cube_patch
 
@@ -75,8 +76,9 @@ def test_residual_is_the_gradient_of_the_lagrangian():
     err = np.abs(grad - ev.residual).max() / np.abs(ev.residual).max()
     print(f"residual vs FD gradient of the Lagrangian: max relative error {err:.2e}")
     assert err < 1e-7
-    pb.fused_kernels = False
-    assert abs(pb.evaluate(z, 0.5, False).energy - ev.energy) < 1e-12 * abs(ev.energy)
+    if HAVE_NUMBA:  # else both sides take the numpy path
+        pb.fused_kernels = False
+        assert abs(pb.evaluate(z, 0.5, False).energy - ev.energy) < 1e-12 * abs(ev.energy)
 
 
 def test_undeformed_volume_of_cube_faces():
