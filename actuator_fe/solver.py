@@ -756,7 +756,9 @@ class _Newton:
         free = self.pb.free
         self.n_merit_searches += 1
         c2 = self._constraint_norm2(ev, v0)
-        g0 = float(ev.residual @ dz)
+        # not a BLAS dot: OpenBLAS runs one this long on its own threads, which then spin
+        # beside numba's in the next evaluation (measured: 10 ms evaluations took 100 ms)
+        g0 = float(np.sum(ev.residual * dz))
         if g0 > 0.0 and c2 > 0.0:
             rho = max(rho, 2.0 * g0 / c2)
         slope = g0 - rho * c2
@@ -802,8 +804,8 @@ class _Newton:
             a_hi *= 0.5
         else:
             return None
-        g0 = float(dz @ ev.residual)
-        g_hi = float(dz @ evt.residual)
+        g0 = float(np.sum(dz * ev.residual))  # not BLAS (see `_merit_search`)
+        g_hi = float(np.sum(dz * evt.residual))
         if g0 == 0.0 or g_hi * g0 > 0 or abs(g_hi) <= s.line_search_ratio * abs(g0):
             return a_hi, zt, evt
         a_lo, g_lo, side = 0.0, g0, 0
@@ -816,7 +818,7 @@ class _Newton:
             if not evt.admissible:
                 a_hi, g_hi = a, g_hi  # shrink from above; keep the sign information
                 continue
-            g = float(dz @ evt.residual)
+            g = float(np.sum(dz * evt.residual))
             best = (a, zt, evt)
             if abs(g) <= s.line_search_ratio * abs(g0):
                 break
