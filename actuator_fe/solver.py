@@ -48,7 +48,15 @@ __all__ = ["inflate", "InflationSettings", "InflationResult", "StopReason", "REF
 
 #: First word of the message of an attempt abandoned for stalling (`retry_after_stall`).
 _STALLED = "stalled"
+_LINE_SEARCHES = ("residual", "projected", "merit")
 _MERIT_ABOVE = 1e-4  # the merit search works above this scaled residual, the residual search below
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b without BLAS: OpenBLAS runs a dot product of this length on its own
+    threads, which then spin beside numba's in the next evaluation (measured: 10 ms
+    residual evaluations took up to 100 ms after one)."""
+    return float(np.sum(a * b))
 
 #: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
 REFERENCE_CURVATURE_PER_M = math.pi / 0.075
@@ -322,10 +330,10 @@ class InflationSettings:
             raise ValueError("InflationSettings: `residual_growth` must be >= 1")
         if not (isinstance(self.max_backtracks, int) and self.max_backtracks >= 0):
             raise ValueError("InflationSettings: `max_backtracks` must be an integer >= 0")
-        if self.line_search not in ("residual", "projected", "merit"):
+        if self.line_search not in _LINE_SEARCHES:
             raise ValueError(f"InflationSettings: `line_search` must be 'residual', 'projected' or 'merit', "
                              f"got {self.line_search!r}")
-        if self.snap_line_search not in ("residual", "projected", "merit"):
+        if self.snap_line_search not in _LINE_SEARCHES:
             raise ValueError(f"InflationSettings: `snap_line_search` must be 'residual', 'projected' or 'merit', "
                              f"got {self.snap_line_search!r}")
         if not 0.0 < self.line_search_ratio < 1.0:
@@ -490,7 +498,6 @@ class _Newton:
         self.n_negative_stable = int(np.sum(self.is_p) + np.sum(self.is_c))
         self.n_inertia_corrections = 0
         self.n_merit_searches = 0  # fresh iterations judged by the merit function
-        self.merit_failure = ""
         self._shift = 0.0  # the last inertia correction's relative shift
         self._diagonal = None  # positions of the displacement block's diagonal in the pattern
 
@@ -597,11 +604,18 @@ class _Newton:
             self.tangent_time_s += dt
             self.n_tangent += 1
 
-    def norm(self, ev, v0) -> float:
+    def _scaled_squares(self, ev, v0) -> tuple:
+        """Sums of the squared scaled residual rows: forces over ``force_scale``,
+        pressure equations over the solid volume, the volume equation over ``v0``."""
         r = ev.residual
-        return math.sqrt(float(np.sum((r[self.is_u] / self.force_scale) ** 2))
-                         + float(np.sum((r[self.is_p] / self.solid_volume) ** 2))
-                         + float(np.sum((r[self.is_c] / v0) ** 2)))
+        return (float(np.sum((r[self.is_u] / self.force_scale) ** 2)),
+                float(np.sum((r[self.is_p] / self.solid_volume) ** 2)),
+                float(np.sum((r[self.is_c] / v0) ** 2)))
+
+    def norm(self, ev, v0) -> float:
+        """The scaled residual norm (`InflationSettings.residual_tol`)."""
+        forces, pressures, volume = self._scaled_squares(ev, v0)
+        return math.sqrt(forces + pressures + volume)
 
     def _start(self, z, vt, v0, s: InflationSettings, tangent: bool, ev=None):
         """Evaluate an attempt's start (unless its evaluation ``ev`` is given):
@@ -629,7 +643,7 @@ class _Newton:
         need only the residual. ``settings``
         overrides the solver's own for this attempt (the rescue's persistent ones).
         """
-        s, pb = settings or self.s, self.pb
+        s = settings or self.s
         modified = s.newton == "modified"
         refresh = not (modified and self.have_factors)
         anchored = not modified and z is self._anchor_z
@@ -677,25 +691,23 @@ class _Newton:
                 self.n_chord += 1
             dz = self.solver.solve(-ev.residual, slot=slot)
             self.n_iterations += 1
-            alpha, accepted, evt, rnt = 1.0, False, None, np.inf
+            alpha, accepted, evt, rnt, why = 1.0, False, None, np.inf, ""
             search = s.snap_line_search if snapping and s.snap_line_search != "residual" else s.line_search
             if search == "merit" and rn < _MERIT_ABOVE:
                 search = "residual"  # the Lagrangian's decrease is lost in rounding there
-            if fresh and search == "projected" and np.all(np.isfinite(dz)):
+            finite = bool(np.all(np.isfinite(dz)))
+            if fresh and search == "projected" and finite:
                 found = self._projected_search(z, dz, ev, vt, s)
                 if found is not None:
                     alpha, zt, evt = found
                     rnt, accepted = self.norm(evt, v0), True
-            elif fresh and search == "merit" and np.all(np.isfinite(dz)):
-                found = self._merit_search(z, dz, ev, vt, v0, s, rho)
+            elif fresh and search == "merit" and finite:
+                found, why = self._merit_search(z, dz, ev, vt, v0, s, rho)
                 if found is not None:
-                    alpha, zt, evt, rho = found
-                    rnt, accepted = self.norm(evt, v0), True
-            elif np.all(np.isfinite(dz)):
+                    (alpha, zt, evt, rho, rnt), accepted = found, True
+            elif finite:
                 for _ in range(s.max_backtracks + 1 if fresh else 1):
-                    zt = z.copy()
-                    zt[pb.free] += alpha * dz
-                    evt = self.evaluate(zt, vt, tangent=False)
+                    zt, evt = self._trial(z, dz, alpha, vt)
                     if evt.admissible:
                         rnt = self.norm(evt, v0)
                         # a fresh Newton step may raise the mixed-unit residual for a
@@ -709,9 +721,8 @@ class _Newton:
                 if not fresh:  # stale factors: refresh them and try again
                     refresh = True
                     continue
-                detail = ("non-finite correction" if not np.all(np.isfinite(dz)) else
-                          self.merit_failure if search == "merit" else
-                          "inadmissible states" if evt is None or not evt.admissible else "no decrease of the residual")
+                detail = ("non-finite correction" if not finite else why or (  # why: the merit search's
+                    "inadmissible states" if evt is None or not evt.admissible else "no decrease of the residual"))
                 return relaxed(it, f"line search failed ({detail})")
             contraction = rnt / rn
             z, ev, rn = zt, evt, rnt
@@ -736,10 +747,11 @@ class _Newton:
                                and (fresh or contraction <= s.refresh_ratio))
         return relaxed(it, "no convergence in max_newton_iterations")
 
-
-    def _constraint_norm2(self, ev, v0) -> float:
-        r = ev.residual
-        return float(np.sum((r[self.is_p] / self.solid_volume) ** 2)) + float(np.sum((r[self.is_c] / v0) ** 2))
+    def _trial(self, z, dz, a, vt):
+        """The state ``z + a dz`` (on the free unknowns) and its residual-only evaluation."""
+        zt = z.copy()
+        zt[self.pb.free] += a * dz
+        return zt, self.evaluate(zt, vt, tangent=False)
 
     def _merit_search(self, z, dz, ev, vt, v0, s, rho):
         """Backtracking (Armijo) on the augmented Lagrangian phi = L + rho/2 |c|^2.
@@ -750,35 +762,31 @@ class _Newton:
         when that is not negative. With factors of correct inertia (the reduced Hessian
         positive definite) dz then descends phi, so the iterates head for a minimum of the
         energy on the constraints, a stable state, not for any equilibrium. Returns
-        (a, z_a, evaluation, rho) or None when no admissible trial decreases phi enough
-        (the reason in ``merit_failure``). rho only grows within an attempt; where |c| is
-        tiny it can grow large, and phi then mostly measures the constraints."""
-        free = self.pb.free
+        ((a, z_a, evaluation, rho, its scaled residual), "") or (None, the reason) when no
+        admissible trial decreases phi enough. rho only grows within an attempt; where |c|
+        is tiny it can grow large, and phi then mostly measures the constraints."""
         self.n_merit_searches += 1
-        c2 = self._constraint_norm2(ev, v0)
-        # not a BLAS dot: OpenBLAS runs one this long on its own threads, which then spin
-        # beside numba's in the next evaluation (measured: 10 ms evaluations took 100 ms)
-        g0 = float(np.sum(ev.residual * dz))
+        _, pressures, volume = self._scaled_squares(ev, v0)
+        c2 = pressures + volume
+        g0 = _dot(ev.residual, dz)
         if g0 > 0.0 and c2 > 0.0:
             rho = max(rho, 2.0 * g0 / c2)
         slope = g0 - rho * c2
         if not slope < 0.0:
-            self.merit_failure = "not a descent direction of the merit function"
-            return None
+            return None, "not a descent direction of the merit function"
         phi0 = ev.energy + 0.5 * rho * c2
         a, admissible = 1.0, False
         for _ in range(s.max_backtracks + 1):
-            zt = z.copy()
-            zt[free] += a * dz
-            evt = self.evaluate(zt, vt, tangent=False)
+            zt, evt = self._trial(z, dz, a, vt)
             if evt.admissible:
                 admissible = True
-                phi = evt.energy + 0.5 * rho * self._constraint_norm2(evt, v0)
-                if phi <= phi0 + 1e-4 * a * slope or self.norm(evt, v0) < s.residual_tol:
-                    return a, zt, evt, rho
+                forces, pressures, volume = self._scaled_squares(evt, v0)
+                phi = evt.energy + 0.5 * rho * (pressures + volume)
+                rnt = math.sqrt(forces + pressures + volume)  # = self.norm(evt, v0)
+                if phi <= phi0 + 1e-4 * a * slope or rnt < s.residual_tol:
+                    return (a, zt, evt, rho, rnt), ""
             a *= 0.5
-        self.merit_failure = "no decrease of the merit function" if admissible else "inadmissible states"
-        return None
+        return None, "no decrease of the merit function" if admissible else "inadmissible states"
 
     def _projected_search(self, z, dz, ev, vt, s):
         """Step length along ``dz`` by the projected residual g(a) = dz . R(z + a dz).
@@ -789,23 +797,16 @@ class _Newton:
         sign change is bracketed by regula falsi (Illinois variant, each trial kept
         inside the middle 80 % of the bracket). Returns (a, z_a, evaluation) or None.
         """
-        free = self.pb.free
-
-        def trial(a):
-            zt = z.copy()
-            zt[free] += a * dz
-            return zt, self.evaluate(zt, vt, tangent=False)
-
         a_hi = 1.0
         for _ in range(s.max_backtracks + 1):
-            zt, evt = trial(a_hi)
+            zt, evt = self._trial(z, dz, a_hi, vt)
             if evt.admissible:
                 break
             a_hi *= 0.5
         else:
             return None
-        g0 = float(np.sum(dz * ev.residual))  # not BLAS (see `_merit_search`)
-        g_hi = float(np.sum(dz * evt.residual))
+        g0 = _dot(dz, ev.residual)
+        g_hi = _dot(dz, evt.residual)
         if g0 == 0.0 or g_hi * g0 > 0 or abs(g_hi) <= s.line_search_ratio * abs(g0):
             return a_hi, zt, evt
         a_lo, g_lo, side = 0.0, g0, 0
@@ -814,11 +815,11 @@ class _Newton:
             a = a_hi - g_hi * (a_hi - a_lo) / (g_hi - g_lo)
             width = a_hi - a_lo
             a = min(max(a, a_lo + 0.1 * width), a_hi - 0.1 * width)
-            zt, evt = trial(a)
+            zt, evt = self._trial(z, dz, a, vt)
             if not evt.admissible:
                 a_hi, g_hi = a, g_hi  # shrink from above; keep the sign information
                 continue
-            g = float(np.sum(dz * evt.residual))
+            g = _dot(dz, evt.residual)
             best = (a, zt, evt)
             if abs(g) <= s.line_search_ratio * abs(g0):
                 break
