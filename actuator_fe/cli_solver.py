@@ -7,7 +7,8 @@ from .cli_base import UsageError
 
 
 def add_solver_arguments(parser) -> None:
-    """``--max-dv``, ``--gent-stop``, ``--inertia-correction`` and ``--snap-search``."""
+    """``--max-dv``, ``--gent-stop``, ``--inertia-correction``, ``--snap-search`` and
+    ``--retry-exhausted``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
@@ -23,6 +24,10 @@ def add_solver_arguments(parser) -> None:
                         help="line search of the corrected iterations: 'merit' (default, the solver's: "
                              "backtracking on the energy, so that they head for a stable state) or 'residual' "
                              "(the solver of the thirteenth and fourteenth sessions)")
+    parser.add_argument("--retry-exhausted", default=None, metavar="Y",
+                        help="'no' (default, the solver's): an attempt that ran out of Newton iterations is cut "
+                             "back at once; 'yes': retried first from the last converged state (the solver "
+                             "before the sixteenth session)")
 
 
 def solver_overrides(args) -> dict:
@@ -36,6 +41,8 @@ def solver_overrides(args) -> dict:
         raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
     if args.snap_search is not None and args.snap_search not in ("merit", "residual"):
         raise UsageError(f"--snap-search must be 'merit' or 'residual' (got {args.snap_search!r})")
+    if args.retry_exhausted is not None and args.retry_exhausted not in ("yes", "no"):
+        raise UsageError(f"--retry-exhausted must be 'yes' or 'no' (got {args.retry_exhausted!r})")
     out = {}
     if args.max_dv is not None:
         out["max_volume_change"] = args.max_dv
@@ -45,4 +52,6 @@ def solver_overrides(args) -> dict:
         out["inertia_correction"] = args.inertia_correction or None  # 0: off
     if args.snap_search is not None:
         out["snap_line_search"] = args.snap_search
+    if args.retry_exhausted is not None:
+        out["retry_after_exhausted"] = args.retry_exhausted == "yes"
     return out

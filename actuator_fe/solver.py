@@ -48,6 +48,8 @@ __all__ = ["inflate", "InflationSettings", "InflationResult", "StopReason", "REF
 
 #: First word of the message of an attempt abandoned for stalling (`retry_after_stall`).
 _STALLED = "stalled"
+#: Message of an attempt that ran out of iterations (`retry_after_exhausted`).
+_EXHAUSTED = "no convergence in max_newton_iterations"
 _LINE_SEARCHES = ("residual", "projected", "merit")
 _MERIT_ABOVE = 1e-4  # the merit search works above this scaled residual, the residual search below
 
@@ -194,6 +196,13 @@ class InflationSettings:
         True (default): a failed attempt from the predictor is retried once from the
         last converged state. False: not when it failed by stalling (only after
         divergence or an inadmissible state).
+    retry_after_exhausted : bool
+        False (default since the sixteenth session): an attempt that ran out of
+        iterations is cut back at once, without the retry. These are corrected attempts
+        of up to ``rescue_iterations`` at snaps near the Gent limit; in the library
+        build's curves at t = 2.929 and 4 mm their retries landed in 2 of 8 cases and
+        took 236 s of 1536 (docs/fe-convergence.md, "Sixteenth session"). True: the
+        retry follows them too (the solver before; left out of the key).
     inertia_correction : float or None
         None: Newton uses the tangent as it is. A number d0 (default 1e-4): when a fresh
         factorisation shows more negative eigenvalues than the pressure unknowns and the
@@ -261,6 +270,7 @@ class InflationSettings:
     line_search_steps: int = 6
     stall_accept_tol: float | None = None
     retry_after_stall: bool = True
+    retry_after_exhausted: bool = False
     inertia_correction: float | None = 1e-4
     inertia_probe_every: int = 1
     gent_stop_fraction: float = 0.98
@@ -289,6 +299,8 @@ class InflationSettings:
             del out["stall_accept_tol"]
         if out["retry_after_stall"]:
             del out["retry_after_stall"]
+        if out["retry_after_exhausted"]:
+            del out["retry_after_exhausted"]
         if out["chord_below"] is None:
             del out["chord_below"]
         if out["inertia_correction"] is None or out["inertia_probe_every"] == 1:
@@ -343,8 +355,9 @@ class InflationSettings:
         if self.stall_accept_tol is not None and not (
                 isinstance(self.stall_accept_tol, (int, float)) and self.residual_tol <= self.stall_accept_tol < 1.0):
             raise ValueError("InflationSettings: `stall_accept_tol` must be None or in [residual_tol, 1)")
-        if not isinstance(self.retry_after_stall, bool):
-            raise ValueError("InflationSettings: `retry_after_stall` must be True or False")
+        for name in ("retry_after_stall", "retry_after_exhausted"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"InflationSettings: `{name}` must be True or False")
         if not 0.0 < self.gent_stop_fraction <= 1.0:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
@@ -745,7 +758,7 @@ class _Newton:
             else:  # a chord step next when close enough, unless the last one contracted poorly
                 refresh = not (s.chord_below is not None and rn < s.chord_below
                                and (fresh or contraction <= s.refresh_ratio))
-        return relaxed(it, "no convergence in max_newton_iterations")
+        return relaxed(it, _EXHAUSTED)
 
     def _trial(self, z, dz, a, vt):
         """The state ``z + a dz`` (on the free unknowns) and its residual-only evaluation."""
@@ -1033,7 +1046,8 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
         else:
             zp = z0
         ok, zn, ev, its, hist, msg = _guarded(newton, zp, vt, v_model0)
-        retry = s.retry_after_stall or not msg.startswith(_STALLED)
+        retry = ((s.retry_after_stall or not msg.startswith(_STALLED))
+                 and (s.retry_after_exhausted or msg != _EXHAUSTED))
         if not ok and zp is not z0 and retry:  # retry once from the last converged state
             ok, zn, ev, its2, hist, msg = _guarded(newton, z0, vt, v_model0)
             its += its2

@@ -85,7 +85,7 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(line_search_steps=0), dict(rescue_line_searches=()),
                                  dict(rescue_line_searches=("residual", "exact")),
                                  dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
-                                 dict(retry_after_stall=1), dict(pseudo_transient_increments=(0.1, 0.0)),
+                                 dict(retry_after_stall=1), dict(retry_after_exhausted=0), dict(pseudo_transient_increments=(0.1, 0.0)),
                                  dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
                                  dict(chord_below=1.0), dict(inertia_correction=0.0),
                                  dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
@@ -201,30 +201,45 @@ def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
 
 
 @pytest.mark.parametrize("retry", [True, False])
-def test_retry_after_a_stalled_predicted_attempt_is_optional(monkeypatch, retry):
-    """A predicted attempt that stalls is retried from the last converged state at the
-    same volume by default, and with ``retry_after_stall=False`` the increment is cut
-    at once."""
+@pytest.mark.parametrize("setting, failure", [("retry_after_stall", "stalled"),
+                                              ("retry_after_exhausted", "exhausted")])
+def test_retry_after_a_failed_predicted_attempt_is_optional(monkeypatch, retry, setting, failure):
+    """A predicted attempt that stalls (or runs out of iterations) is retried from the
+    last converged state at the same volume with ``retry_after_stall=True`` (the default;
+    ``retry_after_exhausted=True``, not the default) and cut back at once otherwise. The
+    other kind of failure is retried by its own setting."""
     import actuator_fe.solver as S
 
     tm = load_committed_mesh("shell_octant_ratio1.5_level1")
     mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
-    calls, real = [], S._guarded
+    messages = {"stalled": f"{S._STALLED} (scaled residual 1.0e-02 -> 5.0e-03)", "exhausted": S._EXHAUSTED}
 
-    def guarded(newton, z, vt, v0, settings=None):
-        calls.append(vt)
-        if len(calls) == 2:  # the second step's attempt, the first from the predictor
-            return False, z, None, 4, [1.0], f"{S._STALLED} (scaled residual 1.0e-02 -> 5.0e-03)"
-        return real(newton, z, vt, v0, settings)
+    def run(kind, **kw):
+        calls, real = [], S._guarded
 
-    monkeypatch.setattr(S, "_guarded", guarded)
-    r = inflate(tm, mats, InflationSettings(max_volume_change=0.2, retry_after_stall=retry))
-    assert r.stop_reason == "max_volume_reached"
+        def guarded(newton, z, vt, v0, settings=None):
+            calls.append(vt)
+            if len(calls) == 2:  # the second step's attempt, the first from the predictor
+                return False, z, None, 4, [1.0], messages[kind]
+            return real(newton, z, vt, v0, settings)
+
+        monkeypatch.setattr(S, "_guarded", guarded)
+        r = inflate(tm, mats, InflationSettings(max_volume_change=0.2, **kw))
+        monkeypatch.setattr(S, "_guarded", real)
+        assert r.stop_reason == "max_volume_reached"
+        return calls, r
+
+    calls, r = run(failure, **{setting: retry})
     if retry:
         assert calls[2] == calls[1]  # same target volume, from the last state
     else:
         assert calls[2] < calls[1]  # cut back
-    assert ("retry_after_stall" in r.settings) and (r.settings["retry_after_stall"] is retry)
+    assert (setting in r.settings) and (r.settings[setting] is retry)
+    assert (setting in InflationSettings(**{setting: retry}).parameters()) is not retry  # True: the older key
+    other = next(kind for kind in messages if kind != failure)  # retried when its own setting says so
+    other_setting = {"stalled": "retry_after_stall", "exhausted": "retry_after_exhausted"}[other]
+    calls, _ = run(other, **{setting: retry, other_setting: True})
+    assert calls[2] == calls[1]
 
 
 def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates():

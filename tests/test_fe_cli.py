@@ -21,6 +21,8 @@ from actuator_fe.__main__ import main
      "--inertia-correction must lie in [0, 1)"),
     (["--thickness", "2.0", "--mesh", "coarse", "--snap-search", "exact"],
      "--snap-search must be 'merit' or 'residual'"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--retry-exhausted", "maybe"],
+     "--retry-exhausted must be 'yes' or 'no'"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])
