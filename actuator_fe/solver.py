@@ -10,7 +10,8 @@ whole: it stays regular at the pressure plateau, where ``K_uu - p_c H`` is singu
   attempt's latest factors (``chord_below``); modified Newton (factors kept while the
   residual contracts, across steps too) on request.
 - Predictor: secant extrapolation of the two last converged states (all unknowns);
-  an attempt that wanders off is abandoned early and retried from the last state.
+  an attempt that wanders off is abandoned early and retried from the last state (one
+  that runs out of iterations is cut back instead, ``retry_after_exhausted``).
   Attempts from the last state after the first reuse its evaluation and factors
   (`_Newton.anchor_at`): the tangent does not depend on the target volume.
 - Safeguard: backtracking on the step length when a trial state is inadmissible
