@@ -54,15 +54,15 @@ _EXHAUSTED = "no convergence in max_newton_iterations"
 _LINE_SEARCHES = ("residual", "projected", "merit")
 _MERIT_ABOVE = 1e-4  # the merit search works above this scaled residual, the residual search below
 
+#: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
+REFERENCE_CURVATURE_PER_M = math.pi / 0.075
+
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
     """a . b without BLAS: OpenBLAS runs a dot product of this length on its own
     threads, which then spin beside numba's in the next evaluation (measured: 10 ms
     residual evaluations took up to 100 ms after one)."""
     return float(np.sum(a * b))
-
-#: kappa_ref = pi / l with l = 75 mm [1/m] (SPEC.md section 4).
-REFERENCE_CURVATURE_PER_M = math.pi / 0.075
 
 
 class StopReason:

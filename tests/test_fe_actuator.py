@@ -85,7 +85,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(line_search_steps=0), dict(rescue_line_searches=()),
                                  dict(rescue_line_searches=("residual", "exact")),
                                  dict(stall_accept_tol=1e-9), dict(stall_accept_tol=1.0),
-                                 dict(retry_after_stall=1), dict(retry_after_exhausted=0), dict(pseudo_transient_increments=(0.1, 0.0)),
+                                 dict(retry_after_stall=1), dict(retry_after_exhausted=0),
+                                 dict(pseudo_transient_increments=(0.1, 0.0)),
                                  dict(pseudo_transient_damping=0.0), dict(chord_below=1e-7),
                                  dict(chord_below=1.0), dict(inertia_correction=0.0),
                                  dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
@@ -200,10 +201,12 @@ def test_stall_acceptance_takes_the_best_state_of_a_stalled_attempt():
     np.testing.assert_allclose(r.pressure_Pa[1:], p_tight[1:], rtol=1e-4)
 
 
+_RETRY_SETTINGS = {"stalled": "retry_after_stall", "exhausted": "retry_after_exhausted"}
+
+
 @pytest.mark.parametrize("retry", [True, False])
-@pytest.mark.parametrize("setting, failure", [("retry_after_stall", "stalled"),
-                                              ("retry_after_exhausted", "exhausted")])
-def test_retry_after_a_failed_predicted_attempt_is_optional(monkeypatch, retry, setting, failure):
+@pytest.mark.parametrize("failure", list(_RETRY_SETTINGS))
+def test_retry_after_a_failed_predicted_attempt_is_optional(monkeypatch, retry, failure):
     """A predicted attempt that stalls (or runs out of iterations) is retried from the
     last converged state at the same volume with ``retry_after_stall=True`` (the default;
     ``retry_after_exhausted=True``, not the default) and cut back at once otherwise. The
@@ -213,6 +216,7 @@ def test_retry_after_a_failed_predicted_attempt_is_optional(monkeypatch, retry, 
     tm = load_committed_mesh("shell_octant_ratio1.5_level1")
     mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
     messages = {"stalled": f"{S._STALLED} (scaled residual 1.0e-02 -> 5.0e-03)", "exhausted": S._EXHAUSTED}
+    setting = _RETRY_SETTINGS[failure]
 
     def run(kind, **kw):
         calls, real = [], S._guarded
@@ -237,8 +241,7 @@ def test_retry_after_a_failed_predicted_attempt_is_optional(monkeypatch, retry, 
     assert (setting in r.settings) and (r.settings[setting] is retry)
     assert (setting in InflationSettings(**{setting: retry}).parameters()) is not retry  # True: the older key
     other = next(kind for kind in messages if kind != failure)  # retried when its own setting says so
-    other_setting = {"stalled": "retry_after_stall", "exhausted": "retry_after_exhausted"}[other]
-    calls, _ = run(other, **{setting: retry, other_setting: True})
+    calls, _ = run(other, **{setting: retry, _RETRY_SETTINGS[other]: True})
     assert calls[2] == calls[1]
 
 
