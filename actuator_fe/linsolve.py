@@ -6,7 +6,9 @@ zeros included; `SparsityPattern` guarantees it), Bunch-Kaufman pivoting with pi
 perturbation, scaling and weighted matching (recommended by Intel for saddle-point
 systems), and iterative refinement. The symbolic analysis is done once per pattern
 when ``reuse_analysis`` is on; each Newton iteration then pays only the numerical
-factorisation, and extra solves with the same factors are cheap.
+factorisation, and extra solves with the same factors are cheap. PARDISO can factor in
+single precision (``precision='single'``: MKL's ``iparm(28)``, 1.4-1.5x faster on the
+actuator's tangents) with iterative refinement in double precision on top.
 
 Without pypardiso (no MKL), scipy's SuperLU on the full matrix is the fallback:
 correct, but 40-100x slower at 50k unknowns (FE-NOTES.md).
@@ -43,9 +45,18 @@ class SymmetricSolver:
     reuse_analysis : bool
         Keep PARDISO's symbolic analysis (ordering) across factorisations of matrices
         with the same pattern.
-    refine_steps : int
+    refine_steps : int or None
         Iterative refinement steps of every solve, with the residual of the full
-        symmetric matrix (the bordered matrix mixes scales of 1e-9 to 1e6).
+        symmetric matrix in double precision (the bordered matrix mixes scales of 1e-9
+        to 1e6). None: 0 in double precision, 1 in single. (Single-precision factors
+        solve the actuator's tangent to a relative residual of about 3e-6, and each step
+        gains about a factor of 100; Newton needs far less than double precision, and
+        with one step it took the same iterations as in double precision on `coarse`,
+        docs/fe-convergence.md.)
+    precision : {'double', 'single'}
+        Arithmetic of PARDISO's factorisation and solves (its ``iparm(28)``); the
+        inertia is that of the single-precision factors. SuperLU always factors in
+        double precision.
 
     Two sets of factors can be kept (``slot`` 0 and 1 of `factor` and `solve`), of
     matrices with the same pattern: with PARDISO they are its factors ``mnum`` 1 and 2
@@ -58,14 +69,17 @@ class SymmetricSolver:
     backend : str
         The backend in use.
     factor_time_s, solve_time_s : float
-        Accumulated wall time of factorisations and solves [s].
-    n_factor, n_solve : int
-        Number of factorisations and solves.
+        Accumulated wall time of factorisations and solves (refinement included) [s].
+    n_factor, n_solve, n_refine : int
+        Number of factorisations, solves and refinement steps.
     """
 
-    def __init__(self, backend: str = "auto", reuse_analysis: bool = True, refine_steps: int = 0):
+    def __init__(self, backend: str = "auto", reuse_analysis: bool = True, refine_steps: int | None = None,
+                 precision: str = "double"):
         if backend not in ("auto", "pardiso", "superlu"):
             raise ValueError(f"SymmetricSolver: `backend` must be 'auto', 'pardiso' or 'superlu', got {backend!r}")
+        if precision not in ("double", "single"):
+            raise ValueError(f"SymmetricSolver: `precision` must be 'double' or 'single', got {precision!r}")
         if backend == "auto":
             backend = "pardiso" if pardiso_available() else "superlu"
         elif backend == "pardiso" and not pardiso_available():
@@ -73,7 +87,13 @@ class SymmetricSolver:
                               "(pip install pypardiso)")
         self.backend = backend
         self.reuse_analysis = reuse_analysis
+        self.precision = precision if backend == "pardiso" else "double"
+        if refine_steps is None:
+            refine_steps = 1 if self.precision == "single" else 0
         self.refine_steps = int(refine_steps)
+        self.n_refine = 0
+        self._dtype = np.float32 if self.precision == "single" else np.float64
+        self._values = [None, None]  # the matrices' values in PARDISO's precision
         self._upper = [None, None]
         self.factor_time_s = 0.0
         self.solve_time_s = 0.0
@@ -97,6 +117,8 @@ class SymmetricSolver:
         ps.set_iparm(10, 8)  # pivot perturbation 1e-8
         ps.set_iparm(11, 1)  # symmetric scaling
         ps.set_iparm(13, 1)  # weighted matching
+        if self.precision == "single":
+            ps.set_iparm(28, 1)  # single-precision factors and solves (arrays in float32)
         return ps
 
     def _one_based(self, A):
@@ -116,22 +138,25 @@ class SymmetricSolver:
         ps = self._pardiso
         ps.set_phase(phase)
         ia, ja = self._one_based(A)
+        values = self._values[slot] if self._values[slot] is not None else A.data
+        b = np.asfortranarray(b, dtype=self._dtype)
         x = np.zeros_like(b)
         error = ctypes.c_int32(0)
-        i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        real = ctypes.POINTER(ctypes.c_float if self._dtype == np.float32 else ctypes.c_double)
         ps._mkl_pardiso(ps.pt.ctypes.data_as(ctypes.POINTER(ps._pt_type[0])),
                         ctypes.byref(ctypes.c_int32(2)), ctypes.byref(ctypes.c_int32(slot + 1)),
                         ctypes.byref(ctypes.c_int32(ps.mtype)), ctypes.byref(ctypes.c_int32(phase)),
-                        ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(f64),
+                        ctypes.byref(ctypes.c_int32(A.shape[0])), values.ctypes.data_as(real),
                         ia.ctypes.data_as(i32), ja.ctypes.data_as(i32), ps.perm.ctypes.data_as(i32),
                         ctypes.byref(ctypes.c_int32(1 if b.ndim == 1 else b.shape[1])),
                         ps.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(ps.msglvl)),
-                        b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(error))
+                        b.ctypes.data_as(real), x.ctypes.data_as(real), ctypes.byref(error))
         if error.value != 0:
             from pypardiso.pardiso_wrapper import PyPardisoError
 
             raise PyPardisoError(error.value)
-        return np.ascontiguousarray(x)
+        return np.ascontiguousarray(x, dtype=np.float64)
 
     def factor(self, upper: sp.csr_matrix, slot: int = 0) -> None:
         """Factor the symmetric matrix whose upper triangle (with full diagonal) is
@@ -143,6 +168,7 @@ class SymmetricSolver:
         if self.backend == "pardiso":
             A = upper if upper.has_sorted_indices else upper.sorted_indices()
             self._matrix[slot] = A
+            self._values[slot] = A.data.astype(np.float32) if self.precision == "single" else None
             key = (A.shape[0], A.nnz)
             if self._pardiso is None:
                 self._pardiso = self._new_pardiso()
@@ -179,6 +205,7 @@ class SymmetricSolver:
         x = self._solve_once(rhs, slot)
         for _ in range(self.refine_steps):
             x = x + self._solve_once(rhs - self._matvec(x, slot), slot)
+            self.n_refine += 1
         self.solve_time_s += time.perf_counter() - t0
         self.n_solve += 1
         return x
@@ -208,6 +235,7 @@ class SymmetricSolver:
             self._analysed_pattern = None
             self._index_cache = None
             self._matrix = [None, None]
+            self._values = [None, None]
 
     def __del__(self):
         self.release()

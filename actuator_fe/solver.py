@@ -236,6 +236,15 @@ class InflationSettings:
         the Gent limit at 32.27 with order 5; docs/fe-convergence.md).
     linear_solver : {'auto', 'pardiso', 'superlu'}
         Sparse direct solver.
+    factor_precision : {'single', 'double'}
+        Arithmetic of PARDISO's factorisations and solves. 'single' (default since the
+        seventeenth session): MKL's single-precision factors (1.4-1.5x faster on the
+        actuator's tangents), every solve refined in double precision to a relative
+        residual of 1e-10 (`SymmetricSolver`; counted in
+        ``InflationResult.timings['n_refine_steps']``). Residuals, energies and
+        convergence tests are always in double precision, so converged states are the
+        same to ``residual_tol``; only the Newton steps differ, by rounding. 'double':
+        the solver before (left out of the key). SuperLU ignores it.
     volume_scale_m3 : float or None
         Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
     """
@@ -278,6 +287,7 @@ class InflationSettings:
     predictor: str = "secant"
     quadrature_order: int = 5
     linear_solver: str = "auto"
+    factor_precision: str = "single"
     volume_scale_m3: float | None = None
 
     def parameters(self) -> dict:
@@ -308,6 +318,8 @@ class InflationSettings:
             del out["inertia_probe_every"]  # 1: the correction as the thirteenth session made it
         if out["inertia_correction"] is None:
             del out["inertia_correction"]
+        if out["factor_precision"] == "double":
+            del out["factor_precision"]
         return out
 
     def __post_init__(self):
@@ -379,6 +391,9 @@ class InflationSettings:
             raise ValueError("InflationSettings: `quadrature_order` must be 2, 5, 6 or 7 (positive weights)")
         if self.linear_solver not in ("auto", "pardiso", "superlu"):
             raise ValueError("InflationSettings: `linear_solver` must be 'auto', 'pardiso' or 'superlu'")
+        if self.factor_precision not in ("double", "single"):
+            raise ValueError("InflationSettings: `factor_precision` must be 'double' or 'single', "
+                             f"got {self.factor_precision!r}")
         if self.volume_scale_m3 is not None and not (self.volume_scale_m3 > 0):
             raise ValueError("InflationSettings: `volume_scale_m3` must be > 0 or None")
 
@@ -1008,7 +1023,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     s = settings or InflationSettings()
     pb = MixedProblem(tagged_mesh, materials, intorder=s.quadrature_order)
     factor = volume_factor_of(pb)
-    solver = SymmetricSolver(s.linear_solver)
+    solver = SymmetricSolver(s.linear_solver, precision=s.factor_precision)
     newton = _Newton(pb, s, solver)
 
     z = pb.zero_state()
@@ -1110,7 +1125,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     timings = dict(assembly_s=newton.assembly_time_s, n_assembly=newton.n_assembly,
                    tangent_assembly_s=newton.tangent_time_s, n_tangent_assembly=newton.n_tangent,
                    factor_s=solver.factor_time_s, n_factor=solver.n_factor,
-                   solve_s=solver.solve_time_s, n_solve=solver.n_solve,
+                   solve_s=solver.solve_time_s, n_solve=solver.n_solve, n_refine_steps=solver.n_refine,
                    n_anchor_reuses=newton.n_anchor_reuses, n_chord_iterations=newton.n_chord,
                    newton_iterations=newton.n_iterations, n_rescued_steps=n_rescued,
                    n_relaxed_steps=newton.n_relaxed, n_inertia_corrections=newton.n_inertia_corrections,

@@ -78,3 +78,38 @@ def test_two_factor_sets_of_one_pattern(backend):
     np.testing.assert_allclose(x1, other.solve(b), rtol=1e-12, atol=1e-14 * np.max(np.abs(x1)))
     with pytest.raises(ValueError, match="slot"):
         one.factor(upper[0], slot=2)
+
+
+@pytest.mark.skipif(not pardiso_available(), reason="pypardiso/MKL not installed")
+def test_single_precision_factors_are_refined_in_double():
+    """PARDISO's single-precision factors (``precision='single'``) solve to single
+    precision only; the default step of refinement in double brings the bordered system
+    to double-precision accuracy, and the inertia is that of the double factors."""
+    upper, full, b = _system()
+    double = SymmetricSolver("pardiso")
+    double.factor(upper)
+    raw = SymmetricSolver("pardiso", precision="single", refine_steps=0)
+    raw.factor(upper)
+    refined = SymmetricSolver("pardiso", precision="single")
+    refined.factor(upper)
+    assert refined.refine_steps == 1 and double.refine_steps == 0
+    relres = [np.linalg.norm(full @ s.solve(b) - b) / np.linalg.norm(b) for s in (double, raw, refined)]
+    three = SymmetricSolver("pardiso", precision="single", refine_steps=3)
+    three.factor(upper)
+    relres.append(np.linalg.norm(full @ three.solve(b) - b) / np.linalg.norm(b))
+    print(f"\nrelative residual: double {relres[0]:.1e}, single {relres[1]:.1e}, refined once {relres[2]:.1e}, "
+          f"three times {relres[3]:.1e}")
+    assert relres[0] < 1e-11
+    assert 1e-8 < relres[1] < 1e-2  # the factors are single precision
+    assert relres[2] < 1e-2 * relres[1] and relres[3] < 1e-11
+    assert refined.n_refine == 1 and three.n_refine == 3
+    assert raw.inertia() == refined.inertia() == double.inertia()
+    # a new analysis (another pattern) and a second factor set work in single precision too
+    refined.factor(upper, slot=1)
+    np.testing.assert_allclose(refined.solve(b, slot=1), refined.solve(b), rtol=1e-9, atol=1e-12)
+
+
+def test_single_precision_is_pardiso_only_and_checked():
+    assert SymmetricSolver("superlu", precision="single").precision == "double"
+    with pytest.raises(ValueError, match="precision"):
+        SymmetricSolver("superlu", precision="half")

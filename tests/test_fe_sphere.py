@@ -152,3 +152,25 @@ def test_superlu_fallback_gives_the_pardiso_curve():
         ref = inflate(tm, {"solid": _material("neo-hookean")}, s)
         np.testing.assert_allclose(r.volume_change_m3, ref.volume_change_m3, rtol=1e-9)
         np.testing.assert_allclose(r.pressure_Pa, ref.pressure_Pa, rtol=1e-6)
+
+
+def test_single_precision_factors_trace_the_double_precision_curve():
+    """The default single-precision factors (refined once in double) give the curve of
+    double-precision factors: the same steps, and states equal to the residual
+    tolerance; 'double' is the older solver's key."""
+    from actuator_fe.linsolve import pardiso_available
+
+    if not pardiso_available():
+        pytest.skip("pypardiso/MKL not installed")
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    s = replace(SETTINGS, max_volume_change=3.0)
+    single = inflate(tm, {"solid": _material("gent")}, s)
+    double = inflate(tm, {"solid": _material("gent")}, replace(s, factor_precision="double"))
+    assert single.success and double.success
+    assert single.timings["n_refine_steps"] == single.timings["n_solve"] > 0
+    assert double.timings["n_refine_steps"] == 0
+    np.testing.assert_allclose(single.volume_change_m3, double.volume_change_m3, rtol=1e-12)
+    np.testing.assert_allclose(single.pressure_Pa, double.pressure_Pa, rtol=1e-6)
+    np.testing.assert_array_equal(single.newton_iterations, double.newton_iterations)
+    assert s.parameters()["factor_precision"] == "single"
+    assert "factor_precision" not in replace(s, factor_precision="double").parameters()
