@@ -7,8 +7,8 @@ from .cli_base import UsageError
 
 
 def add_solver_arguments(parser) -> None:
-    """``--max-dv``, ``--gent-stop``, ``--inertia-correction``, ``--snap-search`` and
-    ``--retry-exhausted``."""
+    """``--max-dv``, ``--gent-stop``, ``--inertia-correction``, ``--snap-search``,
+    ``--retry-exhausted`` and ``--factor-precision``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
@@ -28,6 +28,9 @@ def add_solver_arguments(parser) -> None:
                         help="'no' (default, the solver's): an attempt that ran out of Newton iterations is cut "
                              "back at once; 'yes': retried first from the last converged state (the solver "
                              "before the sixteenth session)")
+    parser.add_argument("--factor-precision", default=None, metavar="P",
+                        help="'single' (default, the solver's): PARDISO factors in single precision, every "
+                             "solve refined once in double; 'double': the solver before the seventeenth session")
 
 
 def solver_overrides(args) -> dict:
@@ -43,6 +46,8 @@ def solver_overrides(args) -> dict:
         raise UsageError(f"--snap-search must be 'merit' or 'residual' (got {args.snap_search!r})")
     if args.retry_exhausted is not None and args.retry_exhausted not in ("yes", "no"):
         raise UsageError(f"--retry-exhausted must be 'yes' or 'no' (got {args.retry_exhausted!r})")
+    if args.factor_precision is not None and args.factor_precision not in ("single", "double"):
+        raise UsageError(f"--factor-precision must be 'single' or 'double' (got {args.factor_precision!r})")
     out = {}
     if args.max_dv is not None:
         out["max_volume_change"] = args.max_dv
@@ -54,4 +59,6 @@ def solver_overrides(args) -> dict:
         out["snap_line_search"] = args.snap_search
     if args.retry_exhausted is not None:
         out["retry_after_exhausted"] = args.retry_exhausted == "yes"
+    if args.factor_precision is not None:
+        out["factor_precision"] = args.factor_precision
     return out

@@ -95,6 +95,7 @@ class SymmetricSolver:
         self._dtype = np.float32 if self.precision == "single" else np.float64
         self._values = [None, None]  # the matrices' values in PARDISO's precision
         self._upper = [None, None]
+        self._diagonal = [None, None]  # of the matrices, for the refinement's products
         self.factor_time_s = 0.0
         self.solve_time_s = 0.0
         self.n_factor = 0
@@ -165,6 +166,7 @@ class SymmetricSolver:
             raise ValueError(f"SymmetricSolver.factor: `slot` must be 0 or 1, got {slot!r}")
         t0 = time.perf_counter()
         self._upper[slot] = upper
+        self._diagonal[slot] = upper.diagonal() if self.refine_steps else None
         if self.backend == "pardiso":
             A = upper if upper.has_sorted_indices else upper.sorted_indices()
             self._matrix[slot] = A
@@ -197,7 +199,7 @@ class SymmetricSolver:
 
     def _matvec(self, x, slot):
         U = self._upper[slot]
-        return U @ x + U.T @ x - U.diagonal().reshape((-1,) + (1,) * (x.ndim - 1)) * x
+        return U @ x + U.T @ x - self._diagonal[slot].reshape((-1,) + (1,) * (x.ndim - 1)) * x
 
     def solve(self, rhs: np.ndarray, slot: int = 0) -> np.ndarray:
         """Solve with the factors of ``slot``; ``rhs`` shape (n,) or (n, k)."""

@@ -2,8 +2,11 @@
 
 For each preset: dofs, tangent assembly time per Newton iteration, one factorisation,
 Newton iterations per volume step, the time of one full curve, the peak memory of the
-process, and the ratio (time per Newton iteration) / (one factorisation). Each preset
-runs in its own process so that the peak memory is its own. Not a test: it measures.
+process, and the ratio (time per Newton iteration) / (one factorisation), also against
+one double-precision factorisation (``ratio64``: the solver factors in single precision
+by default; ``f32/f64`` is the speed ratio of the two, measured in the same process on
+one tangent). Each preset runs in its own process so that the peak memory is its own.
+Not a test: it measures.
 
     python bench/bench_fe.py [--presets coarse library] [--thickness 2.9] [--max-dv DV]
                              [--set NAME=VALUE ...]
@@ -25,6 +28,38 @@ import sys
 import time
 
 
+def factor_times(tagged, order: int, repeat: int = 3) -> dict:
+    """Best time of one factorisation in double and in single precision (PARDISO) of one
+    tangent of ``tagged`` (at a small random state), interleaved round by round."""
+    import numpy as np
+
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.linsolve import SymmetricSolver, pardiso_available
+    from actuator_fe.materials import ecoflex, elite_double
+
+    if not pardiso_available():
+        return {}
+    pb = MixedProblem(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=order)
+    rng = np.random.default_rng(0)
+    z = pb.zero_state()
+    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
+    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
+    z[pb.pc_index] = 1e3
+    K = pb.evaluate(z, 1.01 * pb.cavity_volume(z)).matrix
+    solvers = {p: SymmetricSolver("pardiso", precision=p) for p in ("double", "single")}
+    best = {p: float("inf") for p in solvers}
+    for s in solvers.values():
+        s.factor(K)  # the analysis
+    for _ in range(repeat):
+        for p, s in solvers.items():
+            t0 = time.perf_counter()
+            s.factor(K)
+            best[p] = min(best[p], time.perf_counter() - t0)
+    for s in solvers.values():
+        s.release()
+    return best
+
+
 def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, overrides: dict) -> dict:
     from actuator_fe.build import library_settings
     from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
@@ -39,8 +74,11 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, 
     if max_dv is not None:
         kw["max_volume_change"] = max_dv
     # the library build's settings: the curve timed is the library's curve
-    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, library_settings(**kw))
+    settings = library_settings(**kw)
+    r = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, settings)
     tm = r.timings
+    peak_MB = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # the curve's, before the next
+    speeds = factor_times(tagged, settings.quadrature_order)
     its = max(tm["newton_iterations"], 1)
     steps = max(len(r.volume_change_m3) - 1, 1)
     factor = tm["factor_s"] / max(tm["n_factor"], 1)
@@ -53,8 +91,14 @@ def worker(preset: str, thickness_mm: float, max_dv: float | None, newton: str, 
                 solve_s=tm["solve_s"] / max(tm["n_solve"], 1), steps=steps, its_per_step=its / steps,
                 factors_per_step=tm["n_factor"] / steps, chord_its=tm.get("n_chord_iterations", 0),
                 corrections=tm.get("n_inertia_corrections", 0), curve_s=r.wall_time_s, per_iteration_s=per_it,
-                ratio=per_it / factor, full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
-                peak_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                ratio=per_it / factor,
+                # against one double-precision factorisation of the same matrix (the curve's
+                # mean factorisation scaled by the in-process double/used speed ratio)
+                ratio_double=per_it / (factor * speeds["double"] / speeds[settings.factor_precision])
+                if speeds and tm["linear_solver"] == "pardiso" else per_it / factor,
+                single_over_double=speeds["single"] / speeds["double"] if speeds else float("nan"),
+                full_newton_ratio=(tangent + factor + tm["solve_s"] / max(tm["n_solve"], 1)) / factor,
+                peak_MB=peak_MB,
                 stop=r.stop_reason, dV_end=float(r.volume_change_m3[-1] / V0_M3),
                 K_end=float(r.curvature_per_m[-1] / KAPPA_REF_PER_M), solver=tm["linear_solver"])
 
@@ -95,13 +139,16 @@ def main(argv=None) -> int:
             ("steps", "{:>5d}"), ("its_per_step", "{:>6.2f}"), ("factors_per_step", "{:>6.2f}"),
             ("chord_its", "{:>5d}"), ("corrections", "{:>5d}"),
             ("curve_s", "{:>7.1f}"), ("peak_MB", "{:>7.0f}"), ("ratio", "{:>6.2f}"),
+            ("ratio_double", "{:>6.2f}"), ("single_over_double", "{:>6.2f}"),
             ("full_newton_ratio", "{:>6.2f}"), ("stop", "{:>18}"), ("dV_end", "{:>6.2f}"), ("K_end", "{:>6.3f}")]
     heads = ["preset", "dofs", "asm_K[s]", "asm_R[s]", "fact[s]", "solve[s]", "steps", "it/st", "fa/st", "chord",
              "corr",
-             "curve[s]", "peak[MB]", "ratio", "fullN", "stop", "dV_end", "K_end"]
+             "curve[s]", "peak[MB]", "ratio", "ratio64", "f32/f64", "fullN", "stop", "dV_end", "K_end"]
     print(f"FE benchmark, t = {args.thickness} mm, half model, Newton '{args.newton}', "
           f"settings {overrides or 'default'}, "
-          f"{os.cpu_count()} CPUs; ratio = (time per Newton iteration) / (one factorisation)")
+          f"{os.cpu_count()} CPUs; ratio = (time per Newton iteration) / (one factorisation); ratio64: "
+          f"the same against one double-precision factorisation; f32/f64: single- over double-precision "
+          f"factorisation time of one tangent, in process")
     print(" ".join(f"{h:>{len(fmt.format(rows[0][c]) if rows else h)}}" for h, (c, fmt) in zip(heads, cols)))
     for row in rows:
         print(" ".join(fmt.format(row[c]) for c, fmt in cols))

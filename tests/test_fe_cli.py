@@ -23,6 +23,8 @@ from actuator_fe.__main__ import main
      "--snap-search must be 'merit' or 'residual'"),
     (["--thickness", "2.0", "--mesh", "coarse", "--retry-exhausted", "maybe"],
      "--retry-exhausted must be 'yes' or 'no'"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--factor-precision", "half"],
+     "--factor-precision must be 'single' or 'double'"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])

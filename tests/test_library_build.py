@@ -301,9 +301,9 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     configuration while they have the values that reproduce the older solver and
     meshes, so the keys of parts built before they existed stay valid; used, they count."""
     plain = B.fe_config("coarse", B.library_settings(line_search="residual", rescue_line_searches=("residual",),
-                                                     retry_after_exhausted=True))
+                                                     retry_after_exhausted=True, factor_precision="double"))
     assert not ({"line_search", "line_search_ratio", "line_search_steps", "rescue_line_searches", "stall_accept_tol",
-                 "retry_after_stall", "retry_after_exhausted"}
+                 "retry_after_stall", "retry_after_exhausted", "factor_precision"}
                 & set(plain["solver"]))
     assert "reference_thickness_m" not in plain["mesh"]
     projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
@@ -313,6 +313,7 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     relaxed = B.fe_config("coarse", B.library_settings(stall_accept_tol=1e-4))
     assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
     assert B.fe_config("coarse")["solver"]["retry_after_exhausted"] is False  # today's default counts
+    assert B.fe_config("coarse")["solver"]["factor_precision"] == "single"
 
 
 def test_cli_synthetic_build_with_figures(tmp_path):
