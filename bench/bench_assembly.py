@@ -16,7 +16,8 @@ estimate the ratio of ``make bench-fe``, (time per full Newton iteration) / (one
 factorisation), as (tangent + residual + factorisation + solve) / factorisation at this
 state (a full Newton iteration forms one tangent and evaluates at least one residual),
 with the tangent from the kept point data, re-evaluated, and re-evaluated with the
-reference kernel. Not a test: it measures.
+reference kernel; the factorisation and solve in the solver's default precision
+(single-precision factors since the seventeenth session). Not a test: it measures.
 
     python bench/bench_assembly.py [--presets coarse library] [--repeat 5]
 """
@@ -108,10 +109,11 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
         ), repeat))
     finally:
         config()()
-    # one factorisation and one solve of this matrix, for the per-iteration estimate
+    # one factorisation and one solve of this matrix, for the per-iteration estimate, in
+    # the solver's default precision (single-precision factors, a solve refined once)
     from actuator_fe.linsolve import SymmetricSolver
     ev = pb.evaluate(z, v, tangent=True)
-    solver = SymmetricSolver("auto")
+    solver = SymmetricSolver("auto", precision=InflationSettings().factor_precision)
     out.update(_best(dict(factor_s=(lambda: None, lambda: solver.factor(ev.matrix)),
                           solve_s=(lambda: None, lambda: solver.solve(ev.residual))), max(repeat // 2, 1), inner=1))
     solver.release()
