@@ -240,10 +240,11 @@ class InflationSettings:
         Arithmetic of PARDISO's factorisations and solves. 'single' (default since the
         seventeenth session): MKL's single-precision factors (1.4-1.5x faster on the
         actuator's tangents), every solve refined once in double precision
-        (`SymmetricSolver`; counted in ``InflationResult.timings['n_refine_steps']``). Residuals, energies and
-        convergence tests are always in double precision, so converged states are the
-        same to ``residual_tol``; only the Newton steps differ, by rounding. 'double':
-        the solver before (left out of the key). SuperLU ignores it.
+        (`SymmetricSolver`; counted in ``InflationResult.timings['n_refine_steps']``).
+        Residuals, energies and convergence tests are always in double precision, so
+        converged states are the same to ``residual_tol``; only the Newton steps
+        differ, by rounding. 'double': the solver before (left out of the key).
+        SuperLU ignores it.
     volume_scale_m3 : float or None
         Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
     """

@@ -49,6 +49,17 @@ def _best(fns: dict, repeat: int, inner: int = 3) -> dict:
     return best
 
 
+def small_random_state(pb):
+    """A small random state of ``pb`` (seeded) and its cavity volume: the state every
+    assembly and factorisation benchmark here times."""
+    rng = np.random.default_rng(0)
+    z = pb.zero_state()
+    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
+    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
+    z[pb.pc_index] = 1e3
+    return z, pb.cavity_volume(z)
+
+
 def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
     from tangent_reference import tensor_tangent
 
@@ -62,12 +73,7 @@ def measure(preset: str, thickness_mm: float, repeat: int) -> dict:
     tagged = actuator_mesh(thickness_mm, preset=preset, half=True)
     order = InflationSettings().quadrature_order  # the solver's default, as in a library build
     pb = MixedProblem(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=order)
-    rng = np.random.default_rng(0)
-    z = pb.zero_state()
-    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
-    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
-    z[pb.pc_index] = 1e3
-    v = pb.cavity_volume(z)
+    z, v = small_random_state(pb)
     out = dict(preset=preset, dofs=pb.n_free, nnz=pb.pattern.nnz, order=order)
     pattern = pb.pattern
     chunked = pattern._bounds

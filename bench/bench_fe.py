@@ -31,7 +31,7 @@ import time
 def factor_times(tagged, order: int, repeat: int = 3) -> dict:
     """Best time of one factorisation in double and in single precision (PARDISO) of one
     tangent of ``tagged`` (at a small random state), interleaved round by round."""
-    import numpy as np
+    from bench_assembly import small_random_state  # this folder is the script's
 
     from actuator_fe.assembly import MixedProblem
     from actuator_fe.linsolve import SymmetricSolver, pardiso_available
@@ -40,12 +40,8 @@ def factor_times(tagged, order: int, repeat: int = 3) -> dict:
     if not pardiso_available():
         return {}
     pb = MixedProblem(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=order)
-    rng = np.random.default_rng(0)
-    z = pb.zero_state()
-    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
-    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
-    z[pb.pc_index] = 1e3
-    K = pb.evaluate(z, 1.01 * pb.cavity_volume(z)).matrix
+    z, v = small_random_state(pb)
+    K = pb.evaluate(z, 1.01 * v).matrix
     solvers = {p: SymmetricSolver("pardiso", precision=p) for p in ("double", "single")}
     best = {p: float("inf") for p in solvers}
     for s in solvers.values():
