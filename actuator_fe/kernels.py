@@ -511,7 +511,9 @@ if numba is not None:
                     for k in range(npair):
                         a, b = iu[k], ju[k]
                         Hu[f, k] = hscale * Hl[a // 3, a % 3, b // 3, b % 3]
-        return vol_f.sum(), g, H, Hu
+        # the facets' volumes are summed by the caller: a sum here would be one of numba's
+        # parallel reductions, whose rounding depends on the thread count
+        return vol_f, g, H, Hu
 
 
 def cavity_terms(values, grads, nodal_u, X, normals, dA, origin, order, pairs=None, scale=1.0):
@@ -526,8 +528,9 @@ def cavity_terms(values, grads, nodal_u, X, normals, dA, origin, order, pairs=No
         iu = ju = np.zeros(0, dtype=np.int64)
     else:
         iu, ju = (np.ascontiguousarray(a, dtype=np.int64) for a in pairs)
-    V, g, H, Hu = _cavity_terms_numba(c(values), c(grads), c(nodal_u), c(X), c(normals), c(dA), c(origin),
-                                      int(order), iu, ju, float(scale))
+    vol_f, g, H, Hu = _cavity_terms_numba(c(values), c(grads), c(nodal_u), c(X), c(normals), c(dA), c(origin),
+                                          int(order), iu, ju, float(scale))
+    V = float(np.sum(vol_f))
     if order < 2:
         return V, (g if order >= 1 else None), None
     return V, g, (H if pairs is None else Hu)

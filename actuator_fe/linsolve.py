@@ -8,7 +8,11 @@ systems), and iterative refinement. The symbolic analysis is done once per patte
 when ``reuse_analysis`` is on; each Newton iteration then pays only the numerical
 factorisation, and extra solves with the same factors are cheap. PARDISO can factor in
 single precision (``precision='single'``: MKL's ``iparm(28)``, 1.4-1.5x faster on the
-actuator's tangents) with iterative refinement in double precision on top.
+actuator's tangents) with iterative refinement in double precision on top. PARDISO
+runs in MKL's conditional numerical reproducibility mode (``iparm(34)``, the thread
+count), so a factorisation repeats bit for bit, and one and two threads give the same
+factors: a curve is the same from run to run, on one thread (the library build's
+workers) or two.
 
 Without pypardiso (no MKL), scipy's SuperLU on the full matrix is the fallback:
 correct, but 40-100x slower at 50k unknowns (FE-NOTES.md).
@@ -33,6 +37,15 @@ def pardiso_available() -> bool:
     except Exception:  # ImportError, or MKL's runtime missing
         return False
     return True
+
+
+def mkl_threads(ps) -> int:
+    """The number of threads MKL (PARDISO) will use, from the runtime ``ps`` loaded
+    (a pypardiso solver)."""
+    try:
+        return max(1, int(ps.libmkl.mkl_get_max_threads()))
+    except (AttributeError, OSError):  # an MKL runtime without the service function
+        return 1
 
 
 class SymmetricSolver:
@@ -120,6 +133,11 @@ class SymmetricSolver:
         ps.set_iparm(13, 1)  # weighted matching
         if self.precision == "single":
             ps.set_iparm(28, 1)  # single-precision factors and solves (arrays in float32)
+        # conditional numerical reproducibility: with the thread count given, the
+        # threads' share of the work is fixed, so a factorisation repeats bitwise (without
+        # it, two threads gave three or four different solutions in eight factorisations
+        # of one matrix; one and two threads give the same factors with it)
+        ps.set_iparm(34, mkl_threads(ps))
         return ps
 
     def _one_based(self, A):

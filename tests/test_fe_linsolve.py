@@ -70,12 +70,12 @@ def test_two_factor_sets_of_one_pattern(backend):
         dense = A.toarray()
         full = dense + dense.T - np.diag(np.diag(dense))
         assert np.linalg.norm(full @ x - b) < 1e-9 * np.linalg.norm(b)
-    # the second set holds the factors the first would have given that matrix (to
-    # rounding: several PARDISO threads need not repeat a factorisation bitwise)
+    # the second set holds the factors the first would have given that matrix, bit for
+    # bit (PARDISO's reproducible mode: test_pardiso_factorisations_repeat_bitwise)
     other = SymmetricSolver(backend)
     other.factor(upper[0])
     other.factor(upper[1])
-    np.testing.assert_allclose(x1, other.solve(b), rtol=1e-12, atol=1e-14 * np.max(np.abs(x1)))
+    assert np.array_equal(x1, other.solve(b))
     with pytest.raises(ValueError, match="slot"):
         one.factor(upper[0], slot=2)
 
@@ -113,3 +113,32 @@ def test_single_precision_is_pardiso_only_and_checked():
     assert SymmetricSolver("superlu", precision="single").precision == "double"
     with pytest.raises(ValueError, match="precision"):
         SymmetricSolver("superlu", precision="half")
+
+
+@pytest.mark.skipif(not pardiso_available(), reason="pypardiso/MKL not installed")
+@pytest.mark.parametrize("precision", ["single", "double"])
+def test_pardiso_factorisations_repeat_bitwise(precision):
+    """PARDISO runs in conditional numerical reproducibility mode (``iparm(34)``, the
+    thread count): factoring one actuator tangent again, in fresh solvers, gives the
+    same solution bit for bit. Without it, on two threads, eight factorisations of this
+    matrix gave three or four different solutions (up to 1e-4 apart in single precision),
+    and curves near the snaps took different paths from run to run."""
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.mesh_io import load_committed_mesh
+
+    pb = MixedProblem(load_committed_mesh("actuator_t2.9_half_coarse"),
+                      {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=2)
+    rng = np.random.default_rng(0)
+    z = pb.zero_state()
+    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
+    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
+    ev = pb.evaluate(z, pb.cavity_volume(z))
+    solutions = []
+    for _ in range(4):
+        solver = SymmetricSolver("pardiso", precision=precision)
+        solver.factor(ev.matrix)
+        solver.factor(ev.matrix)  # the analysis reused, as in a Newton iteration
+        solutions.append(solver.solve(ev.residual))
+        solver.release()
+    for x in solutions[1:]:
+        assert np.array_equal(x, solutions[0])

@@ -198,3 +198,35 @@ def test_tangent_from_a_residual_evaluations_point_data_is_the_same_matrix():
     assert np.array_equal(completed.matrix.indices, full.matrix.indices)
     assert np.array_equal(completed.matrix.data, full.matrix.data)
     assert pb.with_tangent(full, z, 0.4) is full
+
+
+def test_evaluation_does_not_depend_on_the_thread_count():
+    """The compiled kernels give the same residual, volume, energy and matrix bit for bit
+    on one thread and on several (the library build runs one per worker; `inflate` on
+    a laptop several). The cavity volume was once summed inside the parallel kernel,
+    a numba reduction whose rounding followed the thread count."""
+    import numba
+    import pytest
+
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.mesh_io import load_committed_mesh
+
+    if not HAVE_NUMBA or numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs numba with at least two threads")
+    pb = MixedProblem(load_committed_mesh("actuator_t2.9_half_coarse"),
+                      {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=2)
+    z = pb.zero_state()
+    z[:pb.n_u] = 2e-6 * np.random.default_rng(3).standard_normal(pb.n_u)
+    v = 1.01 * pb.cavity_volume(z)
+    before = numba.get_num_threads()
+    evs = []
+    try:
+        for n in (1, min(4, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(n)
+            evs.append(pb.evaluate(z, v, tangent=True))
+    finally:
+        numba.set_num_threads(before)
+    one, many = evs
+    assert one.volume == many.volume and one.energy == many.energy
+    assert np.array_equal(one.residual, many.residual)
+    assert np.array_equal(one.matrix.data, many.matrix.data)
