@@ -264,12 +264,9 @@ def test_attempts_from_the_anchor_reuse_its_factors_and_give_the_same_iterates()
     assert anchored.n_anchor_reuses == 1 and first[0] and second[0]
     fresh = _Newton(pb, s, SymmetricSolver())
     plain = fresh.run(z0, v0 + 0.02 * V0_M3 / 2, v0)
-    # same iterates; to rounding only, because PARDISO on several threads does not
-    # repeat a factorisation bitwise (one-thread runs were compared bitwise: the
-    # library builds of docs/fe-convergence.md, "Ninth session")
+    # the same iterates bit for bit (PARDISO's reproducible mode, test_fe_linsolve.py)
     assert second[3] == plain[3]
-    np.testing.assert_allclose(second[4], plain[4], rtol=1e-6, atol=1e-9 * plain[4][0])
-    np.testing.assert_allclose(second[1], plain[1], rtol=0, atol=1e-9 * np.max(np.abs(plain[1])))
+    assert second[4] == plain[4] and np.array_equal(second[1], plain[1])
     assert anchored.solver.n_factor - n_factor == fresh.solver.n_factor - 1
     # its chord step after the anchored first iteration solves with the anchor's factor set
     assert anchored.n_chord - n_chord == fresh.n_chord >= 1
