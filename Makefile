@@ -45,13 +45,13 @@ test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine 
 meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 	$(PY) -m actuator_fe meshes --out meshes
 
-library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV, GENT_STOP, INERTIA, SNAP, RETRY, PRECISION)
+library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV, GENT_STOP, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
 	  $(if $(MAX_DV),--max-dv $(MAX_DV)) $(if $(GENT_STOP),--gent-stop $(GENT_STOP)) \
 	  $(if $(INERTIA),--inertia-correction $(INERTIA)) $(if $(SNAP),--snap-search $(SNAP)) \
-	  $(if $(RETRY),--retry-exhausted $(RETRY)) $(if $(PRECISION),--factor-precision $(PRECISION))
+	  $(if $(RETRY),--retry-exhausted $(RETRY)) $(if $(PRECISION),--factor-precision $(PRECISION)) $(if $(REPRODUCIBLE),--reproducible $(REPRODUCIBLE))
 
 design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/
 	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG)

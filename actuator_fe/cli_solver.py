@@ -8,7 +8,7 @@ from .cli_base import UsageError
 
 def add_solver_arguments(parser) -> None:
     """``--max-dv``, ``--gent-stop``, ``--inertia-correction``, ``--snap-search``,
-    ``--retry-exhausted`` and ``--factor-precision``."""
+    ``--retry-exhausted``, ``--factor-precision`` and ``--reproducible``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
@@ -31,6 +31,10 @@ def add_solver_arguments(parser) -> None:
     parser.add_argument("--factor-precision", default=None, metavar="P",
                         help="'single' (default, the solver's): PARDISO factors in single precision, every "
                              "solve refined once in double; 'double': the solver before the seventeenth session")
+    parser.add_argument("--reproducible", default=None, metavar="Y",
+                        help="'yes' (default, the solver's): PARDISO in MKL's reproducible mode, so a run repeats "
+                             "bit for bit on one thread or two; 'no': MKL's default, faster on two threads, but "
+                             "their rounding varies from run to run")
 
 
 def solver_overrides(args) -> dict:
@@ -48,6 +52,8 @@ def solver_overrides(args) -> dict:
         raise UsageError(f"--retry-exhausted must be 'yes' or 'no' (got {args.retry_exhausted!r})")
     if args.factor_precision is not None and args.factor_precision not in ("single", "double"):
         raise UsageError(f"--factor-precision must be 'single' or 'double' (got {args.factor_precision!r})")
+    if args.reproducible is not None and args.reproducible not in ("yes", "no"):
+        raise UsageError(f"--reproducible must be 'yes' or 'no' (got {args.reproducible!r})")
     out = {}
     if args.max_dv is not None:
         out["max_volume_change"] = args.max_dv
@@ -61,4 +67,6 @@ def solver_overrides(args) -> dict:
         out["retry_after_exhausted"] = args.retry_exhausted == "yes"
     if args.factor_precision is not None:
         out["factor_precision"] = args.factor_precision
+    if args.reproducible is not None:
+        out["reproducible"] = args.reproducible == "yes"
     return out

@@ -8,11 +8,11 @@ systems), and iterative refinement. The symbolic analysis is done once per patte
 when ``reuse_analysis`` is on; each Newton iteration then pays only the numerical
 factorisation, and extra solves with the same factors are cheap. PARDISO can factor in
 single precision (``precision='single'``: MKL's ``iparm(28)``, 1.4-1.5x faster on the
-actuator's tangents) with iterative refinement in double precision on top. PARDISO
-runs in MKL's conditional numerical reproducibility mode (``iparm(34)``, the thread
-count), so a factorisation repeats bit for bit, and one and two threads give the same
-factors: a curve is the same from run to run, on one thread (the library build's
-workers) or two.
+actuator's tangents) with iterative refinement in double precision on top. By
+default PARDISO runs in MKL's conditional numerical reproducibility mode (``iparm(34)``,
+the thread count), so a factorisation repeats bit for bit, and one and two threads give
+the same factors: a curve is the same from run to run, on one thread (the library
+build's workers) or two.
 
 Without pypardiso (no MKL), scipy's SuperLU on the full matrix is the fallback:
 correct, but 40-100x slower at 50k unknowns (FE-NOTES.md).
@@ -70,6 +70,14 @@ class SymmetricSolver:
         Arithmetic of PARDISO's factorisation and solves (its ``iparm(28)``); the
         inertia is that of the single-precision factors. SuperLU always factors in
         double precision.
+    reproducible : bool
+        PARDISO in MKL's conditional numerical reproducibility mode (``iparm(34)`` =
+        MKL's thread count): factorisations repeat bit for bit, on one thread or two.
+        Its factors solve about twice as slowly on two threads (0.016 s against 0.0085
+        s per refined `coarse` solve), so a two-thread `coarse` curve took 14-21 %
+        longer (docs/fe-convergence.md, "Eighteenth session"). False: MKL's default,
+        faster, but on two threads a factorisation varies from run to run in its last
+        bits. SuperLU is always reproducible.
 
     Two sets of factors can be kept (``slot`` 0 and 1 of `factor` and `solve`), of
     matrices with the same pattern: with PARDISO they are its factors ``mnum`` 1 and 2
@@ -88,11 +96,13 @@ class SymmetricSolver:
     """
 
     def __init__(self, backend: str = "auto", reuse_analysis: bool = True, refine_steps: int | None = None,
-                 precision: str = "double"):
+                 precision: str = "double", reproducible: bool = True):
         if backend not in ("auto", "pardiso", "superlu"):
             raise ValueError(f"SymmetricSolver: `backend` must be 'auto', 'pardiso' or 'superlu', got {backend!r}")
         if precision not in ("double", "single"):
             raise ValueError(f"SymmetricSolver: `precision` must be 'double' or 'single', got {precision!r}")
+        if not isinstance(reproducible, bool):
+            raise ValueError(f"SymmetricSolver: `reproducible` must be True or False, got {reproducible!r}")
         if backend == "auto":
             backend = "pardiso" if pardiso_available() else "superlu"
         elif backend == "pardiso" and not pardiso_available():
@@ -100,6 +110,7 @@ class SymmetricSolver:
                               "(pip install pypardiso)")
         self.backend = backend
         self.reuse_analysis = reuse_analysis
+        self.reproducible = reproducible
         self.precision = precision if backend == "pardiso" else "double"
         if refine_steps is None:
             refine_steps = 1 if self.precision == "single" else 0
@@ -133,11 +144,12 @@ class SymmetricSolver:
         ps.set_iparm(13, 1)  # weighted matching
         if self.precision == "single":
             ps.set_iparm(28, 1)  # single-precision factors and solves (arrays in float32)
-        # conditional numerical reproducibility: with the thread count given, the
-        # threads' share of the work is fixed, so a factorisation repeats bitwise (without
-        # it, two threads gave three or four different solutions in eight factorisations
-        # of one matrix; one and two threads give the same factors with it)
-        ps.set_iparm(34, mkl_threads(ps))
+        if self.reproducible:
+            # conditional numerical reproducibility: with the thread count given, the
+            # threads' share of the work is fixed, so a factorisation repeats bitwise
+            # (without it, two threads gave three or four different solutions in eight
+            # factorisations of one matrix; one and two threads give the same factors)
+            ps.set_iparm(34, mkl_threads(ps))
         return ps
 
     def _one_based(self, A):

@@ -245,6 +245,13 @@ class InflationSettings:
         converged states are the same to ``residual_tol``; only the Newton steps
         differ, by rounding. 'double': the solver before (left out of the key).
         SuperLU ignores it.
+    reproducible : bool
+        True (default since the eighteenth session): PARDISO in MKL's reproducible mode,
+        so a curve repeats bit for bit from run to run and on one thread or two
+        (`SymmetricSolver`). False: MKL's default, 12-18 % less time for a two-thread
+        `coarse` curve, but on two threads the rounding varies from run to run, which
+        near a snap can change the path and where a curve stops. Rounding only, so it
+        is left out of the configuration key (as the thread count is).
     volume_scale_m3 : float or None
         Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
     """
@@ -288,6 +295,7 @@ class InflationSettings:
     quadrature_order: int = 5
     linear_solver: str = "auto"
     factor_precision: str = "single"
+    reproducible: bool = True
     volume_scale_m3: float | None = None
 
     def parameters(self) -> dict:
@@ -320,6 +328,7 @@ class InflationSettings:
             del out["inertia_correction"]
         if out["factor_precision"] == "double":
             del out["factor_precision"]
+        del out["reproducible"]  # rounding only, like the thread count
         return out
 
     def __post_init__(self):
@@ -394,6 +403,8 @@ class InflationSettings:
         if self.factor_precision not in ("double", "single"):
             raise ValueError("InflationSettings: `factor_precision` must be 'double' or 'single', "
                              f"got {self.factor_precision!r}")
+        if not isinstance(self.reproducible, bool):
+            raise ValueError(f"InflationSettings: `reproducible` must be True or False, got {self.reproducible!r}")
         if self.volume_scale_m3 is not None and not (self.volume_scale_m3 > 0):
             raise ValueError("InflationSettings: `volume_scale_m3` must be > 0 or None")
 
@@ -1023,7 +1034,7 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
     s = settings or InflationSettings()
     pb = MixedProblem(tagged_mesh, materials, intorder=s.quadrature_order)
     factor = volume_factor_of(pb)
-    solver = SymmetricSolver(s.linear_solver, precision=s.factor_precision)
+    solver = SymmetricSolver(s.linear_solver, precision=s.factor_precision, reproducible=s.reproducible)
     newton = _Newton(pb, s, solver)
 
     z = pb.zero_state()

@@ -91,7 +91,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(chord_below=1.0), dict(inertia_correction=0.0),
                                  dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
                                  dict(inertia_probe_every=-1), dict(inertia_probe_every=1.5),
-                                 dict(snap_line_search="wolfe"), dict(factor_precision="half")])
+                                 dict(snap_line_search="wolfe"), dict(factor_precision="half"),
+                                 dict(reproducible=1)])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)

@@ -25,6 +25,8 @@ from actuator_fe.__main__ import main
      "--retry-exhausted must be 'yes' or 'no'"),
     (["--thickness", "2.0", "--mesh", "coarse", "--factor-precision", "half"],
      "--factor-precision must be 'single' or 'double'"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--reproducible", "sometimes"],
+     "--reproducible must be 'yes' or 'no'"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])

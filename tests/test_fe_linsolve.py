@@ -142,3 +142,19 @@ def test_pardiso_factorisations_repeat_bitwise(precision):
         solver.release()
     for x in solutions[1:]:
         assert np.array_equal(x, solutions[0])
+
+
+def test_reproducible_mode_is_an_option():
+    """``reproducible=False`` leaves PARDISO in MKL's default mode (``iparm(34) = 0``),
+    faster on two threads but not repeatable there; the default sets it to the thread
+    count. A bad value names the parameter."""
+    with pytest.raises(ValueError, match="reproducible"):
+        SymmetricSolver("superlu", reproducible="yes")
+    if not pardiso_available():
+        pytest.skip("pypardiso/MKL not installed")
+    upper, full, b = _system()
+    for reproducible in (True, False):
+        solver = SymmetricSolver("pardiso", reproducible=reproducible)
+        solver.factor(upper)
+        assert bool(solver._pardiso.iparm[33] >= 1) is reproducible
+        assert np.linalg.norm(full @ solver.solve(b) - b) < 1e-9 * np.linalg.norm(b)

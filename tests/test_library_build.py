@@ -314,6 +314,9 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
     assert B.fe_config("coarse")["solver"]["retry_after_exhausted"] is False  # today's default counts
     assert B.fe_config("coarse")["solver"]["factor_precision"] == "single"
+    # PARDISO's reproducible mode changes rounding only: never in the key, either way
+    for reproducible in (True, False):
+        assert "reproducible" not in B.fe_config("coarse", B.library_settings(reproducible=reproducible))["solver"]
 
 
 def test_cli_synthetic_build_with_figures(tmp_path):
