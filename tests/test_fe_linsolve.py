@@ -120,9 +120,10 @@ def test_single_precision_is_pardiso_only_and_checked():
 def test_pardiso_factorisations_repeat_bitwise(precision):
     """PARDISO runs in conditional numerical reproducibility mode (``iparm(34)``, the
     thread count): factoring one actuator tangent again, in fresh solvers, gives the
-    same solution bit for bit. Without it, on two threads, eight factorisations of this
-    matrix gave three or four different solutions (up to 1.1e-4 apart in single precision),
-    and curves near the snaps took different paths from run to run."""
+    same solution bit for bit. Without it, on two threads, eight factorisations of a
+    `coarse` tangent gave three or four different solutions (up to 1.1e-4 apart in single
+    precision), and curves near the snaps took different paths from run to run; this
+    test failed on that code in two of two runs."""
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.mesh_io import load_committed_mesh
 
