@@ -1,4 +1,5 @@
-"""Small meshes for the solver tests that need no mesher (unit-cube patches)."""
+"""Small meshes for the solver tests that need no mesher (unit-cube patches), and the
+committed coarse actuator at a small random state."""
 
 from __future__ import annotations
 
@@ -34,3 +35,21 @@ def cube_patch(n: int = 2, distort: float = 0.0, seed: int = 0, two_materials: b
            "sy": m.facets_satisfying(lambda x: x[1] < tol, boundaries_only=True),
            "sz": m.facets_satisfying(lambda x: x[2] < tol, boundaries_only=True)}
     return TaggedMesh(mesh=m, subdomains=sub, boundaries=bnd, symmetry={"sx": 0, "sy": 1, "sz": 2})
+
+
+def coarse_actuator_at_random_state(seed: int, pressures: bool = True):
+    """The committed coarse half actuator (t = 2.9 mm, 4-point quadrature) with its two
+    materials, and a small random state of it: displacements of about 2e-6 m and, with
+    ``pressures``, material pressures of about 1e3 Pa. Returns (problem, state)."""
+    from actuator_fe.assembly import MixedProblem
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.mesh_io import load_committed_mesh
+
+    pb = MixedProblem(load_committed_mesh("actuator_t2.9_half_coarse"),
+                      {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=2)
+    rng = np.random.default_rng(seed)
+    z = pb.zero_state()
+    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
+    if pressures:
+        z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
+    return pb, z

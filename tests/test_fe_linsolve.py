@@ -7,7 +7,7 @@ import pytest
 from actuator_fe.assembly import MixedProblem
 from actuator_fe.linsolve import SymmetricSolver, pardiso_available
 from actuator_fe.materials import Gent, NeoHookean
-from fe_helpers import cube_patch
+from fe_helpers import coarse_actuator_at_random_state, cube_patch
 
 
 def _system():
@@ -124,15 +124,7 @@ def test_pardiso_factorisations_repeat_bitwise(precision):
     `coarse` tangent gave three or four different solutions (up to 1.1e-4 apart in single
     precision), and curves near the snaps took different paths from run to run; this
     test failed on that code in two of two runs."""
-    from actuator_fe.materials import ecoflex, elite_double
-    from actuator_fe.mesh_io import load_committed_mesh
-
-    pb = MixedProblem(load_committed_mesh("actuator_t2.9_half_coarse"),
-                      {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=2)
-    rng = np.random.default_rng(0)
-    z = pb.zero_state()
-    z[:pb.n_u] = 2e-6 * rng.standard_normal(pb.n_u)
-    z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
+    pb, z = coarse_actuator_at_random_state(0)
     ev = pb.evaluate(z, pb.cavity_volume(z))
     solutions = []
     for _ in range(4):

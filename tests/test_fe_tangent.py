@@ -3,11 +3,12 @@ against central finite differences of the residual; the cavity volume against
 finite differences too."""
 
 import numpy as np
+import pytest
 
 from actuator_fe.assembly import MixedProblem
 from actuator_fe.kernels import HAVE_NUMBA
 from actuator_fe.materials import Gent, NeoHookean
-from fe_helpers import cube_patch
+from fe_helpers import coarse_actuator_at_random_state, cube_patch
 
 
 def _problem():
@@ -206,17 +207,10 @@ def test_evaluation_does_not_depend_on_the_thread_count():
     a laptop several). The cavity volume was once summed inside the parallel kernel,
     a numba reduction whose rounding followed the thread count."""
     import numba
-    import pytest
-
-    from actuator_fe.materials import ecoflex, elite_double
-    from actuator_fe.mesh_io import load_committed_mesh
 
     if not HAVE_NUMBA or numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs numba with at least two threads")
-    pb = MixedProblem(load_committed_mesh("actuator_t2.9_half_coarse"),
-                      {"ecoflex": ecoflex(), "elite": elite_double()}, intorder=2)
-    z = pb.zero_state()
-    z[:pb.n_u] = 2e-6 * np.random.default_rng(3).standard_normal(pb.n_u)
+    pb, z = coarse_actuator_at_random_state(3, pressures=False)
     v = 1.01 * pb.cavity_volume(z)
     before = numba.get_num_threads()
     evs = []
