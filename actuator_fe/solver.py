@@ -131,6 +131,16 @@ class InflationSettings:
         iterations and no stall test, before the run stops (see `_rescue`); an empty
         tuple disables it. Rescued steps are counted in
         ``InflationResult.timings['n_rescued_steps']``.
+    rescue_gent_limit : float or None
+        No rescue (neither pass) from a last converged state whose largest
+        (I1bar - 3)/Jm is at or above this: the run stops there as a Newton failure near
+        the Gent limit. 0.97 (default since the nineteenth session): no rescue from a
+        state at 0.973-0.976 of the lock landed in the curves traced attempt by attempt
+        (the eighteenth build's t = 2.929 and 3.286 mm and the benchmark's `library`
+        curve: 12 increments of up to 30 iterations, 11-21 s each), while the one
+        rescue known to carry a curve near the lock started at 0.962 (t = 4 mm,
+        sixteenth build; docs/fe-convergence.md, "Nineteenth session"). None: rescue
+        wherever Newton fails (the solver before; left out of the key).
     pseudo_transient_increments : tuple of float
         Increments of a second rescue pass, by pseudo-transient continuation (see
         `_Newton.relax`), tried from the last converged state when the Newton rescue
@@ -274,6 +284,7 @@ class InflationSettings:
     rescue_increments: tuple = (0.1, 0.2, 0.5, 1.0)
     rescue_iterations: int = 30
     rescue_line_searches: tuple = ("residual",)
+    rescue_gent_limit: float | None = 0.97
     pseudo_transient_increments: tuple = ()
     pseudo_transient_damping: float = 0.01
     newton: str = "full"
@@ -316,6 +327,9 @@ class InflationSettings:
             del out["snap_line_search"]  # the thirteenth session's solver, or inert (no corrections)
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
+        if out["rescue_gent_limit"] is None or not out["rescue_increments"] and not out.get(
+                "pseudo_transient_increments"):
+            del out["rescue_gent_limit"]  # the solver before, or inert (no rescue)
         if out["retry_after_stall"]:
             del out["retry_after_stall"]
         if out["retry_after_exhausted"]:
@@ -380,6 +394,9 @@ class InflationSettings:
         for name in ("retry_after_stall", "retry_after_exhausted"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"InflationSettings: `{name}` must be True or False")
+        g = self.rescue_gent_limit
+        if g is not None and not (isinstance(g, (int, float)) and not isinstance(g, bool) and 0.0 <= g <= 1.0):
+            raise ValueError(f"InflationSettings: `rescue_gent_limit` must be None or lie in [0, 1], got {g!r}")
         if not 0.0 < self.gent_stop_fraction <= 1.0:
             raise ValueError("InflationSettings: `gent_stop_fraction` must lie in (0, 1]")
         if self.newton not in ("modified", "full"):
@@ -1082,8 +1099,13 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
             inc *= s.cutback
             if inc >= s.min_increment:
                 continue
-            rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0)
-            if rescue is None and s.pseudo_transient_increments:
+            near_lock = s.rescue_gent_limit is not None and rec["gent"][-1] >= s.rescue_gent_limit
+            if near_lock:
+                rescue = None
+                msg += f"; no rescue at (I1bar-3)/Jm >= rescue_gent_limit = {s.rescue_gent_limit}"
+            else:
+                rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0)
+            if rescue is None and s.pseudo_transient_increments and not near_lock:
                 rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0, pseudo_transient=True)
             if rescue is None:
                 if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:

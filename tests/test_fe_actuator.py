@@ -92,7 +92,8 @@ def test_projected_line_search_converges_to_the_same_states(half_t4):
                                  dict(inertia_correction=1.0), dict(inertia_correction="1e-4"),
                                  dict(inertia_probe_every=-1), dict(inertia_probe_every=1.5),
                                  dict(snap_line_search="wolfe"), dict(factor_precision="half"),
-                                 dict(reproducible=1)])
+                                 dict(reproducible=1), dict(rescue_gent_limit=1.5),
+                                 dict(rescue_gent_limit=-0.1), dict(rescue_gent_limit="0.97")])
 def test_bad_continuation_settings_name_the_parameter(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         InflationSettings(**bad)
@@ -435,3 +436,31 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     assert plain.timings["n_merit_searches"] == 0  # no corrections, no snapping attempts
     assert residual.pressure_Pa[-1] == pytest.approx(corrected.pressure_Pa[-1], rel=1e-6)
     assert residual.curvature_per_m[-1] == pytest.approx(corrected.curvature_per_m[-1], rel=1e-5)
+
+
+@pytest.mark.parametrize("limit", [None, 0.0])
+def test_no_rescue_at_or_above_the_rescue_gent_limit(monkeypatch, limit):
+    """A run whose last converged state is at or above `rescue_gent_limit` of the lock
+    stops without a rescue (here the limit 0: every state), and says so; with None the
+    rescue is tried. The limit is in the settings' key unless it is None (older
+    libraries' keys stay valid) or there is no rescue to limit."""
+    import actuator_fe.solver as S
+
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    mats = {"solid": NeoHookean(shear_modulus_Pa=1.0e4, bulk_modulus_Pa=1.0e7)}
+    calls, real = [], S._rescue
+
+    def rescue(*args, **kwargs):
+        calls.append(kwargs.get("pseudo_transient", False))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(S, "_rescue", rescue)
+    s = InflationSettings(max_volume_change=0.3, residual_tol=1e-17, max_newton_iterations=3,
+                          rescue_increments=(0.05,), rescue_iterations=2, pseudo_transient_increments=(0.05,),
+                          rescue_gent_limit=limit)
+    r = inflate(tm, mats, s)
+    assert r.stop_reason == "increment_below_minimum"
+    assert calls == ([] if limit == 0.0 else [False, True])
+    assert ("no rescue at (I1bar-3)/Jm >= rescue_gent_limit = 0.0" in r.message) == (limit == 0.0)
+    assert ("rescue_gent_limit" in s.parameters()) == (limit is not None)
+    assert "rescue_gent_limit" not in replace(s, rescue_increments=(), pseudo_transient_increments=()).parameters()
