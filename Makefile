@@ -45,11 +45,12 @@ test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine 
 meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 	$(PY) -m actuator_fe meshes --out meshes
 
-library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV, GENT_STOP, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
+library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
 	  $(if $(MAX_DV),--max-dv $(MAX_DV)) $(if $(GENT_STOP),--gent-stop $(GENT_STOP)) \
+	  $(if $(RESCUE_GENT),--rescue-gent-limit $(RESCUE_GENT)) \
 	  $(if $(INERTIA),--inertia-correction $(INERTIA)) $(if $(SNAP),--snap-search $(SNAP)) \
 	  $(if $(RETRY),--retry-exhausted $(RETRY)) $(if $(PRECISION),--factor-precision $(PRECISION)) $(if $(REPRODUCIBLE),--reproducible $(REPRODUCIBLE))
 

@@ -7,14 +7,18 @@ from .cli_base import UsageError
 
 
 def add_solver_arguments(parser) -> None:
-    """``--max-dv``, ``--gent-stop``, ``--inertia-correction``, ``--snap-search``,
-    ``--retry-exhausted``, ``--factor-precision`` and ``--reproducible``."""
+    """``--max-dv``, ``--gent-stop``, ``--rescue-gent-limit``, ``--inertia-correction``,
+    ``--snap-search``, ``--retry-exhausted``, ``--factor-precision`` and ``--reproducible``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
     parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
                         help="end a curve where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
                              "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
+    parser.add_argument("--rescue-gent-limit", default=None, metavar="F",
+                        help="no rescue attempts where Newton fails at a state whose largest (I1bar-3)/Jm is F "
+                             "or more: the curve ends there (default 0.97, the solver's; 'none': rescue "
+                             "everywhere, the solver before the nineteenth session)")
     parser.add_argument("--inertia-correction", type=float, default=None, metavar="D",
                         help="where PARDISO finds the tangent unstable, shift its displacement diagonal by D "
                              "times itself (raised tenfold until stable), so that Newton stays on stable states "
@@ -44,6 +48,7 @@ def solver_overrides(args) -> dict:
         raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
+    rescue_limit = _rescue_gent_limit(args.rescue_gent_limit)
     if args.inertia_correction is not None and not (0 <= args.inertia_correction < 1):
         raise UsageError(f"--inertia-correction must lie in [0, 1) (got {args.inertia_correction:g})")
     if args.snap_search is not None and args.snap_search not in ("merit", "residual"):
@@ -59,6 +64,8 @@ def solver_overrides(args) -> dict:
         out["max_volume_change"] = args.max_dv
     if args.gent_stop is not None:
         out["gent_stop_fraction"] = args.gent_stop
+    if args.rescue_gent_limit is not None:
+        out["rescue_gent_limit"] = rescue_limit
     if args.inertia_correction is not None:
         out["inertia_correction"] = args.inertia_correction or None  # 0: off
     if args.snap_search is not None:
@@ -70,3 +77,17 @@ def solver_overrides(args) -> dict:
     if args.reproducible is not None:
         out["reproducible"] = args.reproducible == "yes"
     return out
+
+
+def _rescue_gent_limit(text):
+    """``--rescue-gent-limit``'s value: None for 'none' (or when not given), else a
+    number in [0, 1]."""
+    if text is None or text == "none":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise UsageError(f"--rescue-gent-limit must be 'none' or a number in [0, 1] (got {text!r})")
+    return value

@@ -27,6 +27,10 @@ from actuator_fe.__main__ import main
      "--factor-precision must be 'single' or 'double'"),
     (["--thickness", "2.0", "--mesh", "coarse", "--reproducible", "sometimes"],
      "--reproducible must be 'yes' or 'no'"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--rescue-gent-limit", "1.5"],
+     "--rescue-gent-limit must be 'none' or a number in [0, 1]"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--rescue-gent-limit", "soon"],
+     "--rescue-gent-limit must be 'none' or a number in [0, 1]"),
 ])
 def test_bad_arguments(tmp_path, capsys, argv, needle):
     rc = main(["inflate", *argv, "--out", str(tmp_path / "o")])

@@ -289,9 +289,11 @@ def test_cli_gent_stop_volume_cap_and_inertia_correction_reach_the_written_libra
     pytest.importorskip("gmsh")
     out = tmp_path / "l.h5"
     r = _cli("--mesh", "coarse", "--thickness", "2", "--max-dv", "0.2", "--gent-stop", "1.0", "--workers", "0",
-             "--inertia-correction", "0", "--no-figures", "--no-progress", "--out", str(out))
+             "--inertia-correction", "0", "--rescue-gent-limit", "none", "--no-figures", "--no-progress",
+             "--out", str(out))
     assert r.returncode == 0, r.stderr
     solver = read_library(out).attrs["solver"]
+    assert "rescue_gent_limit" not in solver  # 'none': rescue everywhere, the earlier solver (and its keys)
     assert solver["gent_stop_fraction"] == 1.0 and solver["max_volume_change"] == 0.2
     assert "inertia_correction" not in solver  # 0: off, the earlier solver (and its keys)
 
@@ -314,6 +316,9 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
     assert B.fe_config("coarse")["solver"]["retry_after_exhausted"] is False  # today's default counts
     assert B.fe_config("coarse")["solver"]["factor_precision"] == "single"
+    # the rescue's Gent limit: today's default counts; None (the solver before) is left out
+    assert B.fe_config("coarse")["solver"]["rescue_gent_limit"] == 0.97
+    assert "rescue_gent_limit" not in B.fe_config("coarse", B.library_settings(rescue_gent_limit=None))["solver"]
     # PARDISO's reproducible mode changes rounding only: never in the key, either way
     for reproducible in (True, False):
         assert "reproducible" not in B.fe_config("coarse", B.library_settings(reproducible=reproducible))["solver"]
