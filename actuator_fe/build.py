@@ -258,6 +258,8 @@ def geometry_config() -> dict[str, Any]:
     from .geometry import ActuatorGeometry
 
     defaults = {f.name: f.default for f in dataclasses.fields(ActuatorGeometry) if f.name != "thickness_m"}
+    if defaults["ceiling_fillet_m"] == 0.0:  # sharp edges: the key of libraries built before the option
+        del defaults["ceiling_fillet_m"]
     return {"class": "actuator_fe.geometry.ActuatorGeometry", **defaults,
             "derived": "t_w = t_b = 2t, w = w_c + 4t, height = h + 3t, "
                        "l_c = (l - 2 t_w - (n + 1) d_c) / n, channel h/4 high (SPEC.md section 2)",

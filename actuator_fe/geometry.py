@@ -70,6 +70,12 @@ class ActuatorGeometry:
         Solid between neighbouring chambers d_c [m] (3.0 mm); also the channel length.
     channel_width_m : float
         Width w_t of the channels [m] (3.0 mm); their height is h / 4.
+    ceiling_fillet_m : float
+        Radius r of the rounded ceiling edges [m]: the four edges of each chamber's
+        ceiling (where the top layer meets the walls) are filleted with radius r, and
+        where two meet the two fillets are mitred. 0 (default): SPEC.md's sharp box
+        edges. Not in Table S1; a moulded chamber has some radius there, and a sharp
+        re-entrant edge concentrates the stretch where the mesh converges slowest.
 
     Raises
     ------
@@ -84,6 +90,7 @@ class ActuatorGeometry:
     chamber_width_m: float = 16.5 * _MM
     gap_m: float = 3.0 * _MM
     channel_width_m: float = 3.0 * _MM
+    ceiling_fillet_m: float = 0.0
 
     def __post_init__(self):
         t = self.thickness_m
@@ -103,6 +110,12 @@ class ActuatorGeometry:
         if not self.chamber_length_m > 0:
             raise GeometryError(
                 f"chamber length [l - 2 t_w - (n + 1) d_c] / n must be positive (got {self.chamber_length_m!r} m)")
+        r = self.ceiling_fillet_m
+        r_max = min(self.chamber_length_m / 2, (self.chamber_width_m - self.channel_width_m) / 2,
+                    self.chamber_height_m - self.channel_height_m)
+        if not (isinstance(r, (int, float, np.floating)) and np.isfinite(r) and 0 <= r < r_max):
+            raise GeometryError(f"ceiling_fillet_m must be in [0, {r_max / _MM:g}) mm "
+                                f"(half the chamber length, clear of the channels; got {r!r} m)")
 
     # --- derived lengths (SPEC.md section 2) ---------------------------------------
     @property
@@ -194,11 +207,28 @@ class ActuatorGeometry:
 
     # --- volumes ---------------------------------------------------------------------
     def cavity_volume(self, half: bool = False) -> float:
-        """Exact cavity volume [m^3]: n l_c w_c h + (n - 1) d_c w_t h/4 (full model);
-        half of it for the half model. 4078.125 mm^3 at t = 4 mm, the paper's v0."""
+        """Exact cavity volume [m^3]: n l_c w_c h + (n - 1) d_c w_t h/4 (full model)
+        less the fillets (`fillet_volume`); half of it for the half model.
+        4078.125 mm^3 at t = 4 mm without fillets, the paper's v0."""
         n = self.n_chambers
         full = (n * self.chamber_length_m * self.chamber_width_m * self.chamber_height_m
                 + (n - 1) * self.gap_m * self.channel_width_m * self.channel_height_m)
+        full -= self.fillet_volume(half=False)
+        return full / 2 if half else full
+
+    def fillet_volume(self, half: bool = False) -> float:
+        """Volume the ceiling fillets take from the cavity [m^3]: per chamber
+        (1 - pi/4) r^2 (2 l_c + 2 w_c) along its four ceiling edges, less
+        (5/3 - pi/2) r^3 at each of its four corners, counted twice there (full model).
+
+        At a corner, at height s = z - (z_c - r) in [0, r], each fillet takes a strip
+        r - sqrt(r^2 - s^2) wide from its wall, so the two overlap in a square of that
+        side: integral_0^r (r - sqrt(r^2 - s^2))^2 ds = (5/3 - pi/2) r^3.
+        """
+        r = self.ceiling_fillet_m
+        per_chamber = ((1 - np.pi / 4) * r**2 * 2 * (self.chamber_length_m + self.chamber_width_m)
+                       - 4 * (5 / 3 - np.pi / 2) * r**3)
+        full = self.n_chambers * per_chamber
         return full / 2 if half else full
 
     def elite_volume(self, half: bool = False) -> float:
@@ -221,6 +251,7 @@ class ActuatorGeometry:
                 "channel_width_m": self.channel_width_m,
                 "channel_height_m": self.channel_height_m,
                 "n_chambers": int(self.n_chambers),
+                "ceiling_fillet_m": self.ceiling_fillet_m,
                 "cavity_volume_full_m3": self.cavity_volume(half=False)}
 
 
@@ -230,12 +261,18 @@ def box_breakpoints(geo: ActuatorGeometry) -> tuple[np.ndarray, np.ndarray, np.n
 
     Every boundary and interface of the actuator (outer faces, the Elite/Ecoflex
     interface, the cavity's faces) lies in a plane x, y or z = one of these values.
+    With ceiling fillets of radius r, x also breaks at r inside each chamber's ends:
+    the fillets lie in cells whose widths do not change with t (in y and z they do not
+    anyway), so `morph_points` moves them rigidly and they stay circular.
     """
     boxes = [geo.elite_box(half=True), geo.ecoflex_box(half=True), *geo.cavity_boxes(half=True)]
     axes = []
     for axis in range(3):
-        values = np.unique(np.round([c for b in boxes for c in (b.lo[axis], b.hi[axis])], 12))
-        axes.append(values)
+        values = [c for b in boxes for c in (b.lo[axis], b.hi[axis])]
+        if axis == 0 and geo.ceiling_fillet_m > 0:  # the fillets' ends: mapped by translation
+            r = geo.ceiling_fillet_m
+            values += [c for a, b in geo.chamber_x_ranges() for c in (a + r, b - r)]
+        axes.append(np.unique(np.round(values, 12)))
     return tuple(axes)
 
 

@@ -429,6 +429,29 @@ def _bounding_box(gmsh, dim: int, tag: int) -> np.ndarray:
     return np.array(gmsh.model.getBoundingBox(dim, tag)).reshape(2, 3) + np.array([[1e-7], [-1e-7]])
 
 
+def _filleted_chambers(occ, cavity, geo, s: float) -> list:
+    """``cavity`` (the half model's chamber boxes, then its channel boxes) with each
+    chamber's ceiling edges filleted with ``geo.ceiling_fillet_m``, except the edge on
+    the symmetry plane y = 0 (an interior line of the full chamber)."""
+    n, zc, tol = geo.n_chambers, geo.chamber_ceiling_z_m * s, 1e-6
+    out = []
+    for dim, tag in cavity[:n]:
+        lo_hi = np.array(occ.getBoundingBox(dim, tag)).reshape(2, 3)
+        curves = []
+        for _, c in occ.getEntitiesInBoundingBox(*(lo_hi[0] - tol), *(lo_hi[1] + tol), dim=1):
+            box = np.array(occ.getBoundingBox(1, c)).reshape(2, 3)
+            on_ceiling = np.all(np.abs(box[:, 2] - zc) < tol)
+            on_symmetry = np.all(np.abs(box[:, 1]) < tol)
+            if on_ceiling and not on_symmetry:
+                curves.append(c)
+        if len(curves) != 3:
+            raise MeshingError(f"found {len(curves)} ceiling edges to fillet on chamber volume {tag}, not 3")
+        out += occ.fillet([tag], curves, [geo.ceiling_fillet_m * s], removeVolume=True)
+    if len(out) != n:
+        raise MeshingError(f"filleting the chambers gave {len(out)} volumes, not {n}")
+    return out + list(cavity[n:])
+
+
 def _ceiling_edge_field(gmsh, cavity_faces, ceiling_z_mm: float, sizes: MeshPreset, s: float):
     """A size field growing linearly from ``ceiling_edge_size_m`` on the chambers'
     ceiling edges (the edges of the cavity faces in the plane z = 2t + h, where the top
@@ -507,7 +530,13 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         elite = _add_box(occ, geo.elite_box(half=True), s)
         eco = _add_box(occ, geo.ecoflex_box(half=True), s)
         cavity = [(3, _add_box(occ, b, s)) for b in geo.cavity_boxes(half=True)]
+        if geo.ceiling_fillet_m > 0:
+            cavity = _filleted_chambers(occ, cavity, geo, s)
         cavity, _ = occ.fuse(cavity[:1], cavity[1:])
+        cad_volume = sum(occ.getMass(d, t) for d, t in cavity) / s**3
+        if abs(cad_volume - geo.cavity_volume(half=True)) > VOLUME_RTOL * cad_volume:
+            raise MeshingError(f"the CAD cavity's volume {cad_volume:.12e} m^3 differs from the exact "
+                               f"{geo.cavity_volume(half=True):.12e} m^3")
         eco_cut, _ = occ.cut([(3, eco)], cavity)
         occ.fragment([(3, elite)] + eco_cut, [])  # conformal Elite/Ecoflex interface
         occ.synchronize()
@@ -577,14 +606,39 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
         tagged.meta["cavity_volume_mesh_m3"] = enclosed_volume(tagged, "cavity")
         for name in ("ecoflex", "elite"):
             tagged.meta[f"{name}_volume_mesh_m3"] = subdomain_volume(tagged, name)
+        fillet = geo.fillet_volume(half=half)
         for name in ("cavity", "ecoflex", "elite"):
             exact, meshed = tagged.meta[f"{name}_volume_exact_m3"], tagged.meta[f"{name}_volume_mesh_m3"]
-            if abs(meshed - exact) > VOLUME_RTOL * exact:
-                raise MeshingError(f"meshed {name} volume {meshed:.12e} m^3 differs from the exact "
-                                   f"{exact:.12e} m^3 (relative {meshed / exact - 1:.2e})")
+            _check_volume(name, meshed, exact, 0.0 if name == "elite" else fillet, -1 if name == "cavity" else 1)
+        if fillet > 0:  # how much more of the cavity the facets across the fillets take
+            tagged.meta["fillet_volume_exact_m3"] = fillet
+            tagged.meta["fillet_volume_mesh_m3"] = fillet + (tagged.meta["cavity_volume_exact_m3"]
+                                                             - tagged.meta["cavity_volume_mesh_m3"])
     if path is not None:
         write_msh(path, arrays, tagged)
     return tagged
+
+
+#: Most extra volume the flat facets across a fillet may take, as a multiple of the
+#: fillet's own: facets spanning a fillet in one piece make it a 45-degree chamfer, which
+#: takes 1/2 r^2 per length against the fillet's (1 - pi/4) r^2, 2.33 times as much.
+FILLET_FACET_RATIO = 1.4
+
+
+def _check_volume(name: str, meshed: float, exact: float, fillet: float, side: int) -> None:
+    """Raise `MeshingError` unless ``meshed`` is ``exact`` to `VOLUME_RTOL`, or, with
+    fillets (``fillet`` > 0, their exact volume), off it only on the side ``side`` (-1:
+    less, the cavity; +1: more, the Ecoflex around it), by up to `FILLET_FACET_RATIO`
+    times ``fillet``: the facets on a fillet are chords of its arc."""
+    slack = VOLUME_RTOL * exact
+    low, high = exact - slack, exact + slack
+    if side < 0:
+        low -= FILLET_FACET_RATIO * fillet
+    else:
+        high += FILLET_FACET_RATIO * fillet
+    if not low <= meshed <= high:
+        raise MeshingError(f"meshed {name} volume {meshed:.12e} m^3 differs from the exact "
+                           f"{exact:.12e} m^3 (relative {meshed / exact - 1:.2e})")
 
 
 def _morphed(arrays: MeshArrays, source, target) -> tuple[MeshArrays, dict[str, float]]:

@@ -102,3 +102,58 @@ def test_morph_points_maps_faces_onto_faces_and_is_the_identity_on_itself():
     (a0, a1), (b0, b1) = src.chamber_x_ranges()[3], dst.chamber_x_ranges()[3]
     mid = morph_points(np.array([[(a0 + a1) / 2, 1e-3, src.chamber_floor_z_m + 1e-3]]), src, dst)
     assert b0 < mid[0, 0] < b1 and mid[0, 2] == pytest.approx(dst.chamber_floor_z_m + 1e-3, rel=1e-12)
+
+
+def test_without_fillets_the_volumes_are_spec_mds():
+    sharp = ActuatorGeometry(thickness_m=2.9 * MM)
+    assert sharp.ceiling_fillet_m == 0.0 and sharp.fillet_volume() == 0.0
+    assert box_breakpoints(sharp)[0].size == box_breakpoints(ActuatorGeometry(thickness_m=4.0 * MM))[0].size
+
+
+@pytest.mark.parametrize("t_mm, r_mm", [(1.5, 0.5), (4.0, 1.0), (2.9, 1.9)])
+def test_fillet_volume_is_the_integral_of_the_rounded_cross_sections(t_mm, r_mm):
+    """At height s into the fillets (s in [0, r] below the ceiling) each chamber's
+    cross-section is its l_c x w_c rectangle shrunk by a(s) = r - sqrt(r^2 - s^2) on
+    every side (the fillets mitred at the corners); what they take from the cavity is
+    the integral of the area lost, by quadrature here against the closed form."""
+    from scipy.integrate import quad
+
+    g = ActuatorGeometry(thickness_m=t_mm * MM, ceiling_fillet_m=r_mm * MM)
+    r, lc, wc = g.ceiling_fillet_m, g.chamber_length_m, g.chamber_width_m
+
+    def lost(s):
+        a = r - math.sqrt(r * r - s * s)
+        return lc * wc - (lc - 2 * a) * (wc - 2 * a)
+
+    per_chamber = quad(lost, 0.0, r, epsabs=0, epsrel=1e-13)[0]
+    assert g.fillet_volume() == pytest.approx(g.n_chambers * per_chamber, rel=1e-11)
+    assert g.fillet_volume(half=True) == pytest.approx(g.fillet_volume() / 2, rel=1e-15)
+    sharp = ActuatorGeometry(thickness_m=t_mm * MM)
+    assert g.cavity_volume() == pytest.approx(sharp.cavity_volume() - g.fillet_volume(), rel=1e-14)
+    assert g.ecoflex_volume(half=True) == pytest.approx(sharp.ecoflex_volume(half=True) + g.fillet_volume(half=True),
+                                                        rel=1e-14)
+
+
+@pytest.mark.parametrize("bad", [-1e-4, float("nan"), 2.0 * MM, "0.5"])
+def test_a_bad_fillet_radius_is_an_error_naming_it(bad):
+    # at t = 4 mm the chambers are 4 mm long: the largest radius is below 2 mm
+    with pytest.raises(GeometryError, match="ceiling_fillet_m"):
+        ActuatorGeometry(thickness_m=4.0 * MM, ceiling_fillet_m=bad)
+
+
+def test_morph_translates_the_fillets():
+    """With fillets, each chamber's first and last r in x are mapped by a translation,
+    so a point on a fillet's arc lands on the same arc of the target's fillet."""
+    r = 0.5 * MM
+    src = ActuatorGeometry(thickness_m=1.5 * MM, ceiling_fillet_m=r)
+    dst = ActuatorGeometry(thickness_m=4.0 * MM, ceiling_fillet_m=r)
+    (x0s, x1s), (x0d, x1d) = src.chamber_x_ranges()[3], dst.chamber_x_ranges()[3]
+    theta = np.linspace(0.0, np.pi / 2, 7)
+    zc_s, zc_d = src.chamber_ceiling_z_m, dst.chamber_ceiling_z_m
+    # the end fillet at x0 (axis along y at x0 + r, z_c - r), and the one at x1
+    for xs, xd, sign in ((x0s, x0d, 1.0), (x1s, x1d, -1.0)):
+        arc = np.column_stack([xs + sign * r * (1 - np.cos(theta)), np.full(7, 3 * MM),
+                               zc_s - r + r * np.sin(theta)])
+        mapped = morph_points(arc, src, dst)
+        np.testing.assert_allclose(mapped[:, 0] - xd, sign * r * (1 - np.cos(theta)), atol=1e-15)
+        np.testing.assert_allclose(mapped[:, 2] - (zc_d - r), r * np.sin(theta), atol=1e-15)

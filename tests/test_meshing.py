@@ -9,7 +9,7 @@ import pytest
 from actuator_fe.geometry import ActuatorGeometry, GeometryError
 from actuator_fe.mesh_io import (MeshArrays, committed_mesh_names, load_committed_mesh, read_msh,
                                  tagged_mesh_from_arrays)
-from actuator_fe.meshing import (COMMITTED_MESHES, PRESETS, enclosed_volume, outward_facet_normals,
+from actuator_fe.meshing import (COMMITTED_MESHES, FILLET_FACET_RATIO, PRESETS, enclosed_volume, outward_facet_normals,
                                  subdomain_volume)
 from actuator_fe.tagged_mesh import MissingRegionError
 
@@ -21,16 +21,22 @@ def _facet_points(tagged, name):
     return m.p[:, m.facets[:, tagged.boundary(name)]]  # (3, 3, k)
 
 
-def check_actuator(tagged, t_mm, half):
-    """Every property of an actuator mesh that does not depend on the mesher."""
-    g = ActuatorGeometry(thickness_m=t_mm * MM)
+def check_actuator(tagged, t_mm, half, geometry=None):
+    """Every property of an actuator mesh that does not depend on the mesher (of SPEC.md's
+    geometry, or of ``geometry``)."""
+    g = geometry or ActuatorGeometry(thickness_m=t_mm * MM)
     m = tagged.mesh
     assert set(tagged.subdomains) == {"ecoflex", "elite"}
     assert set(tagged.boundaries) == ({"cavity", "clamp", "symmetry"} if half else {"cavity", "clamp"})
     assert tagged.symmetry == ({"symmetry": 1} if half else {})
-    # exact volumes (the geometry is all planes)
-    assert enclosed_volume(tagged) == pytest.approx(g.cavity_volume(half=half), rel=1e-9)
-    assert subdomain_volume(tagged, "ecoflex") == pytest.approx(g.ecoflex_volume(half=half), rel=1e-9)
+    # exact volumes (the geometry is all planes), or, with fillets, the facets' chords
+    # across them take up to FILLET_FACET_RATIO times the fillets' volume and area more
+    r = g.ceiling_fillet_m
+    dv = FILLET_FACET_RATIO * g.fillet_volume(half=half)
+    da = FILLET_FACET_RATIO * g.n_chambers * 2 * (1 - np.pi / 4) * r**2
+    assert enclosed_volume(tagged) == pytest.approx(g.cavity_volume(half=half) - dv / 2, rel=1e-9, abs=dv / 2)
+    assert subdomain_volume(tagged, "ecoflex") == pytest.approx(g.ecoflex_volume(half=half) + dv / 2,
+                                                                rel=1e-9, abs=dv / 2)
     assert subdomain_volume(tagged, "elite") == pytest.approx(g.elite_volume(half=half), rel=1e-9)
     # materials: Elite below z = 2t, Ecoflex above
     zc = m.p[2, m.t].mean(axis=0)
@@ -47,8 +53,9 @@ def check_actuator(tagged, t_mm, half):
     assert np.intersect1d(clamp_elems, tagged.subdomain("ecoflex")).size
     if half:
         assert np.abs(_facet_points(tagged, "symmetry")[1]).max() < 1e-15
+        cut = sum(b.size[0] * b.size[2] for b in g.cavity_boxes(half)) - g.n_chambers * 2 * (1 - np.pi / 4) * r**2
         assert np.sum(outward_facet_normals(m, tagged.boundary("symmetry"))[1]) == pytest.approx(
-            g.length_m * g.height_m - sum(b.size[0] * b.size[2] for b in g.cavity_boxes(half)), rel=1e-9)
+            g.length_m * g.height_m - cut + da / 2, rel=1e-9, abs=da / 2)
     # the cavity is closed: inside the outer box, off its faces; all facets on boundaries
     cav = _facet_points(tagged, "cavity").mean(axis=1)
     assert cav[0].min() > g.wall_thickness_m and cav[0].max() < g.length_m - g.wall_thickness_m
@@ -332,3 +339,38 @@ def test_ceiling_edge_refinement_puts_small_elements_on_the_hinge_lines(meshing)
     assert "ceiling_edge_size_m" not in plain.parameters()
     with pytest.raises(meshing.MeshParameterError, match="ceiling_edge_size_m"):
         dataclasses.replace(plain, ceiling_edge_size_m=0.0)
+
+
+def _fillet_nodes_off_their_arc(tagged, geo) -> np.ndarray:
+    """For the cavity nodes on the fillets along the chambers' side walls (away from
+    the corners), their distance from the fillet's axis less its radius [m]."""
+    r, zc, yw = geo.ceiling_fillet_m, geo.chamber_ceiling_z_m, geo.chamber_width_m / 2
+    nodes = np.unique(tagged.mesh.facets[:, tagged.boundary("cavity")])
+    p = tagged.mesh.p[:, nodes]
+    x_in = np.zeros(p.shape[1], dtype=bool)
+    for a, b in geo.chamber_x_ranges():
+        x_in |= (p[0] > a + r + 1e-9) & (p[0] < b - r - 1e-9)
+    on = x_in & (p[1] > yw - r + 1e-9) & (p[2] > zc - r + 1e-9)
+    return np.hypot(p[1, on] - (yw - r), p[2, on] - (zc - r)) - r
+
+
+@pytest.mark.parametrize("reference_mm", [None, 1.5])
+def test_rounded_ceiling_edges_are_meshed_on_their_arcs(meshing, reference_mm):
+    """``ceiling_fillet_m`` rounds the chambers' ceiling edges: the CAD cavity's volume
+    is the closed form (the builder checks it), the cavity nodes on a fillet lie on its
+    arc, also after mapping a 1.5 mm mesh onto 4 mm, and the flat facets across the
+    arcs take a little more of the cavity than the fillets do, never less."""
+    from actuator_fe.geometry import ActuatorGeometry
+
+    r = 1.0 * MM
+    preset = dataclasses.replace(PRESETS["coarse"], ceiling_edge_size_m=0.5 * MM,
+                                 reference_thickness_m=None if reference_mm is None else reference_mm * MM)
+    geo = ActuatorGeometry(thickness_m=4.0 * MM, ceiling_fillet_m=r)
+    tagged = meshing.build_actuator_mesh(geo.thickness_m, preset, geometry=geo)
+    check_actuator(tagged, 4.0, half=True, geometry=geo)
+    meta = tagged.meta
+    assert meta["geometry"]["ceiling_fillet_m"] == r
+    assert meta["cavity_volume_exact_m3"] == pytest.approx(geo.cavity_volume(half=True), rel=1e-15)
+    assert 1.0 < meta["fillet_volume_mesh_m3"] / meta["fillet_volume_exact_m3"] < 1.0 + FILLET_FACET_RATIO
+    off = _fillet_nodes_off_their_arc(tagged, geo)
+    assert off.size > 20 and np.abs(off).max() < 1e-9 * r
