@@ -327,9 +327,9 @@ class InflationSettings:
             del out["snap_line_search"]  # the thirteenth session's solver, or inert (no corrections)
         if out["stall_accept_tol"] is None:
             del out["stall_accept_tol"]
-        if out["rescue_gent_limit"] is None or not out["rescue_increments"] and not out.get(
-                "pseudo_transient_increments"):
-            del out["rescue_gent_limit"]  # the solver before, or inert (no rescue)
+        no_rescue = not out["rescue_increments"] and not out.get("pseudo_transient_increments")
+        if out["rescue_gent_limit"] is None or no_rescue:
+            del out["rescue_gent_limit"]  # the solver before, or inert
         if out["retry_after_stall"]:
             del out["retry_after_stall"]
         if out["retry_after_exhausted"]:
@@ -1099,14 +1099,13 @@ def inflate(tagged_mesh, materials: dict, settings: InflationSettings | None = N
             inc *= s.cutback
             if inc >= s.min_increment:
                 continue
-            near_lock = s.rescue_gent_limit is not None and rec["gent"][-1] >= s.rescue_gent_limit
-            if near_lock:
-                rescue = None
+            rescue = None
+            if s.rescue_gent_limit is not None and rec["gent"][-1] >= s.rescue_gent_limit:
                 msg += f"; no rescue at (I1bar-3)/Jm >= rescue_gent_limit = {s.rescue_gent_limit}"
             else:
                 rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0)
-            if rescue is None and s.pseudo_transient_increments and not near_lock:
-                rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0, pseudo_transient=True)
+                if rescue is None and s.pseudo_transient_increments:
+                    rescue = _rescue(newton, z0, dv_prev, target_volume, v_model0, pseudo_transient=True)
             if rescue is None:
                 if rec["gent"][-1] > 0.8 * s.gent_stop_fraction:
                     reason = StopReason.GENT_LIMIT
