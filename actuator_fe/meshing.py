@@ -509,8 +509,9 @@ def build_actuator_mesh(thickness_m: float, preset: str | MeshPreset = "coarse",
     actuator_fe.geometry.GeometryError
         If the thickness is out of range or differs from ``geometry``'s.
     MeshingError
-        If gmsh fails or the meshed cavity or material volumes differ from the exact
-        ones by more than `VOLUME_RTOL` (relative).
+        If gmsh fails, the CAD cavity's volume differs from the exact one by more than
+        `VOLUME_RTOL` (relative), or the meshed cavity or material volumes do (with
+        ceiling fillets: lie outside the bounds of `_check_volume`).
     """
     from actuator_fe.geometry import ActuatorGeometry, GeometryError
 
