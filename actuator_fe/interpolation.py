@@ -28,6 +28,18 @@ class LibraryRangeError(ValueError):
     """A query lies outside the library's thickness or volume range."""
 
 
+def curve_at(x, y, points) -> np.ndarray:
+    """A raw curve y(x) (x increasing) interpolated shape-preservingly (scipy's PCHIP)
+    at ``points``, up to its last point (1e-12 relative slack); NaN beyond it."""
+    from scipy.interpolate import PchipInterpolator
+
+    x, points = np.asarray(x, dtype=float), np.asarray(points, dtype=float)
+    out = np.full(points.shape, np.nan)
+    inside = points <= x[-1] * (1 + 1e-12)
+    out[inside] = PchipInterpolator(x, y)(points[inside])
+    return out
+
+
 def pchip_slopes(x_step: float, y: np.ndarray) -> np.ndarray:
     """Fritsch-Carlson (PCHIP) node slopes for data on a regular grid.
 

@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__
 from .atomic import atomic_output
 from .constants import G_PA, KAPPA_REF_PER_M, THICKNESS_MAX_M, THICKNESS_MIN_M, V0_M3
-from .interpolation import ActuatorInterpolator
+from .interpolation import ActuatorInterpolator, curve_at
 
 SCHEMA_NAME = "pneunet-actuator-library"
 SCHEMA_VERSION = "1.0"
@@ -167,8 +167,6 @@ def resample(curves: Sequence[RawCurve], n_grid: int = DEFAULT_GRID_POINTS, *,
     -------
     thickness_m (n_t,), dV (n_v,), P (n_t, n_v), K (n_t, n_v), dV_max (n_t,)
     """
-    from scipy.interpolate import PchipInterpolator
-
     curves = sorted(curves, key=lambda c: c.thickness_m)
     t = np.array([c.thickness_m for c in curves])
     if t.size == 0:
@@ -189,10 +187,9 @@ def resample(curves: Sequence[RawCurve], n_grid: int = DEFAULT_GRID_POINTS, *,
     dV_max = np.empty(t.size)
     for i, (dv, p, k) in enumerate(pts):
         x = dv / v0_m3
-        inside = grid <= x[-1] * (1 + 1e-12)
-        P[i, inside] = PchipInterpolator(x, p / G_Pa)(grid[inside])
-        K[i, inside] = PchipInterpolator(x, k / kappa_ref_per_m)(grid[inside])
-        dV_max[i] = grid[inside][-1]
+        P[i] = curve_at(x, p / G_Pa, grid)
+        K[i] = curve_at(x, k / kappa_ref_per_m, grid)
+        dV_max[i] = grid[np.isfinite(P[i])][-1]
     return t, grid, P, K, dV_max
 
 

@@ -48,13 +48,10 @@ def run(t_mm: float, r_mm: float, preset: str, max_dv: float) -> dict:
 
 def table(runs: list[dict], points) -> list[str]:
     """One line per run: its change against the last run at ``points`` [%]."""
-    from scipy.interpolate import PchipInterpolator
+    from actuator_fe.interpolation import curve_at
 
     def at(row, key):
-        inside = np.asarray(points) <= row["dV"][-1] + 1e-12
-        out = np.full(len(points), np.nan)
-        out[inside] = PchipInterpolator(row["dV"], row[key])(np.asarray(points)[inside])
-        return out
+        return curve_at(row["dV"], row[key], points)
 
     ref = runs[-1]
     pts = " ".join(f"{x:g}" for x in points)

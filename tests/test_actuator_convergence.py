@@ -58,14 +58,9 @@ def inflate_preset(t_mm: float, preset: str) -> dict:
 def at_points(run: dict, key: str, points=None) -> np.ndarray:
     """A curve interpolated at the volume changes ``points`` (default ``DV_POINTS``;
     NaN beyond the curve's end)."""
-    from scipy.interpolate import PchipInterpolator
+    from actuator_fe.interpolation import curve_at
 
-    points = DV_POINTS if points is None else points
-    dv, y = np.asarray(run["dV"]), np.asarray(run[key])
-    out = np.full(len(points), np.nan)
-    inside = np.asarray(points) <= dv[-1] + 1e-12
-    out[inside] = PchipInterpolator(dv, y)(np.asarray(points)[inside])
-    return out
+    return curve_at(run["dV"], run[key], DV_POINTS if points is None else points)
 
 
 def relative_changes(runs: list[dict]) -> dict[str, dict[str, np.ndarray]]:

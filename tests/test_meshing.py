@@ -31,9 +31,9 @@ def check_actuator(tagged, t_mm, half, geometry=None):
     assert tagged.symmetry == ({"symmetry": 1} if half else {})
     # exact volumes (the geometry is all planes), or, with fillets, the facets' chords
     # across them take up to FILLET_FACET_RATIO times the fillets' volume and area more
-    r = g.ceiling_fillet_m
+    fillet_area = g.n_chambers * 2 * (1 - np.pi / 4) * g.ceiling_fillet_m**2  # in the plane y = 0
     dv = FILLET_FACET_RATIO * g.fillet_volume(half=half)
-    da = FILLET_FACET_RATIO * g.n_chambers * 2 * (1 - np.pi / 4) * r**2
+    da = FILLET_FACET_RATIO * fillet_area
     assert enclosed_volume(tagged) == pytest.approx(g.cavity_volume(half=half) - dv / 2, rel=1e-9, abs=dv / 2)
     assert subdomain_volume(tagged, "ecoflex") == pytest.approx(g.ecoflex_volume(half=half) + dv / 2,
                                                                 rel=1e-9, abs=dv / 2)
@@ -53,7 +53,7 @@ def check_actuator(tagged, t_mm, half, geometry=None):
     assert np.intersect1d(clamp_elems, tagged.subdomain("ecoflex")).size
     if half:
         assert np.abs(_facet_points(tagged, "symmetry")[1]).max() < 1e-15
-        cut = sum(b.size[0] * b.size[2] for b in g.cavity_boxes(half)) - g.n_chambers * 2 * (1 - np.pi / 4) * r**2
+        cut = sum(b.size[0] * b.size[2] for b in g.cavity_boxes(half)) - fillet_area
         assert np.sum(outward_facet_normals(m, tagged.boundary("symmetry"))[1]) == pytest.approx(
             g.length_m * g.height_m - cut + da / 2, rel=1e-9, abs=da / 2)
     # the cavity is closed: inside the outer box, off its faces; all facets on boundaries
