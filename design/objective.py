@@ -183,10 +183,9 @@ def time_above(T, K, threshold):
     a, b = g[:, :-1, :], g[:, 1:, :]                             # ends of each interval
     h = np.diff(T)[None, :, None]
     pa, pb = a > 0, b > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(pa & pb, 1.0,
-                        np.where(pa & ~pb, a / (a - b),
-                                 np.where(~pa & pb, b / (b - a), 0.0)))
+    frac = (pa & pb).astype(float)
+    cross = pa != pb  # one end above: the part above is the positive end over |a - b|
+    frac[cross] = np.maximum(a[cross], b[cross]) / np.abs(a[cross] - b[cross])
     return np.sum(h * frac, axis=1)
 
 

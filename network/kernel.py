@@ -117,7 +117,15 @@ def _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f, J, P, dP, Q, 
 
 @njit(cache=True)
 def _lu(A, piv):
-    """In-place LU with partial pivoting of a small dense matrix; False if singular."""
+    """In-place LU with partial pivoting of a small dense matrix; False if singular.
+
+    Rows whose multiplier is zero are skipped, which changes no bit of the result (each
+    skipped update subtracts 0 * a finite entry) and keeps a sparse matrix cheap:
+    W = I - h d J of a network is column diagonally dominant (each actuator's outflows
+    reach its neighbours or the source), so partial pivoting never swaps rows, and a
+    tree of tubes in its natural order (each tube from an earlier node) factors without
+    fill. A forty-actuator network then costs O(n^2) tests, not O(n^3) products.
+    """
     n = A.shape[0]
     for k in range(n):
         p = k
@@ -135,6 +143,8 @@ def _lu(A, piv):
                 A[k, c] = A[p, c]
                 A[p, c] = tmp
         for i in range(k + 1, n):
+            if A[i, k] == 0.0:
+                continue
             A[i, k] /= A[k, k]
             for c in range(k + 1, n):
                 A[i, c] -= A[i, k] * A[k, c]
@@ -143,7 +153,7 @@ def _lu(A, piv):
 
 @njit(cache=True)
 def _solve(A, piv, b):
-    """Solve in place with the factors of :func:`_lu`."""
+    """Solve in place with the factors of :func:`_lu` (zero factors skipped, as there)."""
     n = A.shape[0]
     for k in range(n):
         p = piv[k]
@@ -151,11 +161,14 @@ def _solve(A, piv, b):
             tmp = b[k]
             b[k] = b[p]
             b[p] = tmp
+        if b[k] == 0.0:
+            continue
         for i in range(k + 1, n):
             b[i] -= A[i, k] * b[k]
     for k in range(n - 1, -1, -1):
         for c in range(k + 1, n):
-            b[k] -= A[k, c] * b[c]
+            if A[k, c] != 0.0:
+                b[k] -= A[k, c] * b[c]
         b[k] /= A[k, k]
 
 
