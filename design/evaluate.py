@@ -1,7 +1,7 @@
 """Candidate vectors -> one batched network simulation -> objective Z.
 
 A `Problem` fixes everything but the design vector: the target, the library's curves,
-the topology (a chain), the design space and the simulation settings. `evaluate` maps a
+the topology (the target's tree, by default the paper's chain), the design space and the simulation settings. `evaluate` maps a
 population of unit-cube points to physical variables, simulates the whole population
 (times the number of target responses) in one call to `network.batch.simulate_batch`,
 and scores it with `design.objective`.
@@ -84,8 +84,7 @@ class Problem:
 
     @property
     def topology(self):
-        from network.graph import Topology
-        return Topology.chain(self.target.n_act)
+        return self.target.network_topology()
 
     @property
     def fed_by_source(self) -> np.ndarray:
@@ -262,7 +261,10 @@ def simulate(problem: Problem, cand: Candidates, *, tube_law: str | None = None,
     def rep(a):
         return np.tile(a, (m, 1))
 
-    curves = problem.interpolator.curves(rep(cand.thickness_m))
+    thickness = rep(cand.thickness_m)
+    if np.all(thickness == thickness[:1]):  # fixed thicknesses: blend the curves once
+        thickness = thickness[0]
+    curves = problem.interpolator.curves(thickness)
     schedule = PulseSchedule.rectangular(P.T.reshape(-1), T.T.reshape(-1))
     kw = {}
     if law == "xi":

@@ -13,6 +13,9 @@ import numpy as np
 
 from network.fluid import T_MAX_S
 
+#: Responses of more actuators get a colour scale instead of a legend.
+LEGEND_MAX_ACTUATORS = 10
+
 
 def _plt():
     import os
@@ -52,7 +55,14 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
     sec = ax.secondary_xaxis("top", functions=(lambda x: x * T_MAX_S, lambda x: x / T_MAX_S))
     sec.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
+    if K.shape[1] <= LEGEND_MAX_ACTUATORS:
+        ax.legend(fontsize=8, loc="upper right")
+    else:  # forty entries hide the curves: the colour scale names the actuators instead
+        mappable = plt.cm.ScalarMappable(cmap=plt.cm.viridis,
+                                         norm=plt.Normalize(1, 1 + (K.shape[1] - 1) / 0.85))
+        bar = plt.colorbar(mappable, ax=ax, pad=0.12, boundaries=np.arange(0.5, K.shape[1] + 1))
+        bar.set_ticks(np.unique(np.linspace(1, K.shape[1], 8).round()))
+        bar.set_label("actuator")
     if title:
         ax.set_title(title, fontsize=10)
     return ax

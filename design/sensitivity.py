@@ -15,7 +15,7 @@ import numpy as np
 from actuator_fe.constants import G_PA
 from design.evaluate import Candidates, Problem, build_problem, output_times, simulate
 from design.objective import objective
-from design.targets import ResponseTarget, Target
+from design.targets import ResponseTarget, Target, actuator_names
 from network.fluid import T_MAX_S
 
 #: The paper's ranges (Fig. S17a).
@@ -64,8 +64,10 @@ def design_from_record(rec: dict, interpolator, *, response: int = 0) -> tuple[P
     tubes = rec["tubes"]
     radius_mm = np.array([t["radius_mm"] for t in tubes])
     mode = rec.get("mode", "paper")
+    feeds = {t["to"]: t["from"] for t in tubes}
     target = Target(name=str(rec["name"]), responses=(ResponseTarget(K_max=K, T_max=T),),
                     thickness_mm=np.array(rec["thickness_mm"], float), mode=mode,
+                    topology=tuple(feeds[a] for a in actuator_names(len(acts))),
                     tube_radius_mm=radius_mm, tube_law=rec.get("physical_check", {}).get("tube_law", "minor-loss")
                     if mode == "paper" else rec.get("tube_law_optimised", "minor-loss"))
     problem = build_problem(target, interpolator)

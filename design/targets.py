@@ -18,6 +18,8 @@ search settings. One response per file, or two for the multi-objective problem::
     mode = "paper"            # or "physical": the variables are tube lengths
     tube_law = "minor-loss"   # physical law ("minor-loss", "minor-loss-printed" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
+    topology = "chain"        # or, per actuator, the node its tube comes from (a tree):
+                              # ["source", "a1", "a2", "source", "a4", "a5"]
     xi_map = "log"            # or "linear" (the paper's)
     [bounds]                  # any of: xi, thickness_mm, P_input, T_input, length_cm
     xi = [31.4, 62863]
@@ -33,6 +35,11 @@ Multi-objective (two targets over the same tubes, one input pulse each)::
     [[responses]]
     K_max = [0.1, 0.4, 0.7, 1.0]
     T_max = [0.1, 0.3, 0.5, 0.7]
+
+Actuators are named ``a1 ... aN`` in the order of K_max. Tube i feeds actuator i: from the
+source or from an earlier actuator of its branch, so every network here is a tree with one
+tube per actuator. The paper's chain is ``["source", "a1", ..., "a{N-1}"]``; parallel
+chains (branches from the source) let long sequences start each branch at its own delay.
 
 This module reads and validates; it never touches the library (the library-dependent
 checks, a thickness or curvature outside its range, are in `design.evaluate`).
@@ -146,6 +153,9 @@ class Target:
         `network.tube_laws`).
     tube_radius_mm : ndarray, shape (n_tube,)
         Tube inner radii [mm].
+    topology : tuple of str
+        Per actuator, the node its tube comes from: ``"source"`` or ``"a<k>"`` (the k-th
+        actuator, 1-based); empty for the paper's chain (see `network_topology`).
     xi_map : {'log', 'linear'}
         Map of xi (paper mode) or tube length (physical mode) onto [0, 1].
     bounds : dict
@@ -166,6 +176,7 @@ class Target:
     mode: str = "paper"
     tube_law: str = "minor-loss"
     tube_radius_mm: np.ndarray = field(default_factory=lambda: np.array([DEFAULT_TUBE_RADIUS_MM]))
+    topology: tuple[str, ...] = ()
     xi_map: str = "log"
     bounds: dict = field(default_factory=lambda: dict(_DEFAULT_BOUNDS))
     source: str = ""
@@ -214,6 +225,7 @@ class Target:
             raise TargetError(f"tube_radius_mm must be one positive value or {n} (one per tube), "
                               f"got {np.asarray(self.tube_radius_mm).tolist()}")
         object.__setattr__(self, "tube_radius_mm", r)
+        object.__setattr__(self, "topology", _checked_topology(self.topology, n))
         b = dict(_DEFAULT_BOUNDS)
         for key, val in dict(self.bounds).items():
             if key not in _BOUND_KEYS:
@@ -241,7 +253,15 @@ class Target:
 
     @property
     def n_tube(self) -> int:
-        return self.n_act  # chain: one tube per actuator
+        return self.n_act  # a tree: one tube into each actuator
+
+    def network_topology(self):
+        """The network's `network.graph.Topology`: tube i into actuator ``a{i+1}``."""
+        from network.graph import Topology
+        if not self.topology:
+            return Topology.chain(self.n_act)
+        names = actuator_names(self.n_act)
+        return Topology(actuators=names, tubes=tuple(zip(self.topology, names)))
 
     @property
     def multi(self) -> bool:
@@ -256,6 +276,38 @@ class Target:
         fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
         fields.update(changes)
         return Target(**fields)
+
+
+def actuator_names(n: int) -> tuple[str, ...]:
+    """The actuators' names in a target of n actuators: ``a1 ... a{n}``."""
+    return tuple(f"a{k + 1}" for k in range(n))
+
+
+def _checked_topology(topology, n: int) -> tuple[str, ...]:
+    """Validate a feeding list (see `Target.topology`); the chain's comes back empty."""
+    from network.graph import SOURCE, Topology, TopologyError
+    if isinstance(topology, str):
+        if topology != "chain":
+            raise TargetError(f"topology must be \"chain\" or a list of {n} node names, got {topology!r}")
+        return ()
+    feeds = tuple(topology)
+    if not feeds:
+        return ()
+    names = actuator_names(n)
+    if len(feeds) != n or not all(isinstance(f, str) for f in feeds):
+        raise TargetError(f"topology must list, for each of the {n} actuators, the node its tube comes "
+                          f"from (\"source\" or \"a1\" ... \"a{n}\"), got {list(feeds)!r}")
+    for i, f in enumerate(feeds):
+        if f != SOURCE and f not in names:
+            raise TargetError(f"topology[{i}] = {f!r} is not \"source\" or one of a1 ... a{n}")
+        if f == names[i]:
+            raise TargetError(f"topology[{i}]: actuator {f} cannot feed itself")
+    try:
+        Topology(actuators=names, tubes=tuple(zip(feeds, names)))
+    except TopologyError as exc:  # a loop of feeds: those actuators never see the source
+        raise TargetError(f"topology: {exc}") from exc
+    chain = (SOURCE, *names[:-1])
+    return () if feeds == chain else feeds
 
 
 def shipped_names() -> list[str]:
@@ -311,8 +363,6 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
     unknown = set(data) - _TOP_KEYS
     if unknown:
         raise TargetError(f"unknown key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
-    if data.get("topology", "chain") != "chain":
-        raise TargetError(f"topology must be 'chain' (the only one supported), got {data['topology']!r}")
     responses = []
     if "responses" in data:
         if "K_max" in data or "T_max" in data:
@@ -365,6 +415,11 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         if not isinstance(data["bounds"], dict):
             raise TargetError("bounds must be a table ([bounds])")
         kwargs["bounds"] = data["bounds"]
+    if "topology" in data:
+        v = data["topology"]
+        if not isinstance(v, (str, list)):
+            raise TargetError(f"topology must be \"chain\" or a list of node names, got {v!r}")
+        kwargs["topology"] = v
     if "alpha" in data:
         kwargs["alpha"] = tuple(_numbers(data, "alpha").tolist())
     name = data.get("name", default_name)

@@ -209,3 +209,36 @@ def test_printed_minor_loss_law_designs_and_round_trips(tmp_path, library):
     for a, b in zip(rec["actuators"], net["actuators"]):
         assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
         assert b["T_at_max"] == pytest.approx(a["T_at_max"], abs=1e-3)
+
+
+def test_branched_network_designs_and_round_trips(tmp_path, library, interp):
+    """A tree (two branches from the source) is designed, recorded with its tubes'
+    ends, reproduced by the network from system.toml, and mapped by the sensitivity."""
+    from design.__main__ import main
+    from design.cli_run import write_outputs
+    from design.sensitivity import design_from_record
+    from network.__main__ import main as network_main
+
+    toml = ('name = "tree"\nthickness_mm = [2.0, 1.5, 1.5]\nK_max = [0.6, 0.8, 0.7]\n'
+            'T_max = [0.12, 0.14, 0.3]\ntopology = ["source", "source", "a2"]\n'
+            'mode = "physical"\npopulation = 8\nmax_generations = 3\n[bounds]\nP_input = [0.0, 3.0]\n')
+    (tmp_path / "tree.toml").write_text(toml)
+    ends = [("source", "a1"), ("source", "a2"), ("a2", "a3")]
+    assert main(["run", str(tmp_path / "tree.toml"), "--library", str(library), "--out", str(tmp_path / "o"),
+                 "--quiet"]) == 0
+    rec = json.loads((tmp_path / "o" / "design.json").read_text())
+    assert [(t["from"], t["to"]) for t in rec["tubes"]] == ends
+    assert design_from_record(rec, interp)[0].topology.tubes == tuple(ends)
+    # The round trip on a fixed design whose three peaks are well defined.
+    problem = build_problem(load_target(str(tmp_path / "tree.toml")), interp)
+    x = problem.space.to_unit({"length_cm": [[40.0, 5.0, 100.0]], "P_input": [[1.0]], "T_input": [[0.06]]})[0]
+    rec = write_outputs(analyse(problem, x), tmp_path / "fixed", library, "sha")
+    assert rec["feasible"] and min(a["K_max"] for a in rec["actuators"]) > 0.5
+    assert rec["actuators"][2]["T_at_max"] > 0.065  # a3 peaks after the pulse, through a2
+    system = (tmp_path / "fixed" / "system.toml").read_text()
+    assert system.count('from = "source"') == 2 and 'from = "a2"' in system
+    assert network_main(["simulate", str(tmp_path / "fixed" / "system.toml"), "--out", str(tmp_path / "net")]) == 0
+    net = json.loads((tmp_path / "net" / "response.json").read_text())
+    for a, b in zip(rec["actuators"], net["actuators"]):
+        assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
+        assert b["T_at_max"] == pytest.approx(a["T_at_max"], abs=1e-3)

@@ -30,7 +30,26 @@ def test_any_number_of_actuators(tmp_path):
     assert t.n_act == 2 and t.tube_radius_mm.shape == (2,)
 
 
+def test_tree_topology_from_toml(tmp_path):
+    p = tmp_path / "tree.toml"
+    p.write_text('name = "tree"\nthickness_mm = [4.0, 3.0, 2.0]\nK_max = [0.5, 0.5, 0.5]\n'
+                 'T_max = [0.1, 0.2, 0.3]\ntopology = ["source", "source", "a2"]\n')
+    top = load_target(str(p)).network_topology()
+    assert top.tubes == (("source", "a1"), ("source", "a2"), ("a2", "a3"))
+    # Spelling the chain out is the chain: the same (empty) record, the same network.
+    chain = load_target(str(p)).replace(topology=["source", "a1", "a2"])
+    assert chain.topology == () and chain.network_topology() == load_target(str(p)).replace(
+        topology="chain").network_topology()
+
+
+_THREE = 'thickness_mm = [4.0, 3.0, 2.0]\nK_max = [0.5, 0.5, 0.5]\nT_max = [0.1, 0.2, 0.3]\n'
 BAD = {
+    "topology_name": _THREE + 'topology = "star"\n',
+    "topology_length": _THREE + 'topology = ["source", "a1"]\n',
+    "topology_node": _THREE + 'topology = ["source", "a1", "a7"]\n',
+    "topology_self": _THREE + 'topology = ["source", "a2", "a2"]\n',
+    "topology_loop": _THREE + 'topology = ["source", "a3", "a2"]\n',
+    "topology_type": _THREE + 'topology = 3\n',
     "lengths": 'thickness_mm = [4.0, 2.9]\nK_max = [1.0, 1.0, 1.0]\nT_max = [0.1, 0.3, 0.5]\n',
     "K_range": 'thickness_mm = [4.0]\nK_max = [-0.5]\nT_max = [0.1]\n',
     "T_range": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [1.5]\n',
@@ -51,7 +70,7 @@ def test_bad_target_raises(tmp_path, case):
         load_target(str(p))
 
 
-@pytest.mark.parametrize("case", ["lengths", "unknown_key", "T_range"])
+@pytest.mark.parametrize("case", ["lengths", "unknown_key", "T_range", "topology_loop"])
 def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
     p = tmp_path / f"{case}.toml"
     p.write_text(BAD[case])
