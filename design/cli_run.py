@@ -151,6 +151,9 @@ def _print_summary(rec, out):
     o = rec.get("optimiser", {})
     print(f"{rec['name']}: Z = {rec['Z']:.5f} after {o.get('generations')} generations "
           f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
+    if o.get("still_improving"):
+        print(f"note: still improving when the budget ran out (best Z fell by {o['recent_gain']:.3g} in the "
+              f"last generations); raise max_generations in the target", file=sys.stderr)
     for a in rec.get("actuators", []):
         print(f"  actuator {a['index']}: K_max = {a['K_max']:.4f} (target {a['target_K']:g}) at "
               f"T = {a['T_at_max']:.4f} (target {a['target_T']:g}); d = {a['d']:.4f}, tau = {a['tau']:.4f}")

@@ -152,6 +152,12 @@ class OptimisationResult:
     wall_s, cpu_s : float
     seed : int
     history : History
+    recent_gain : float
+        How much the best Z fell over the last ``patience`` generations (all of them if
+        fewer) [1].
+    still_improving : bool
+        The generation budget ran out while the best Z was still falling by more than
+        ``tol_Z`` per ``patience`` generations: more generations would likely pay.
     """
 
     x: np.ndarray
@@ -166,6 +172,8 @@ class OptimisationResult:
     cpu_s: float
     seed: int
     history: History
+    recent_gain: float = 0.0
+    still_improving: bool = False
 
 
 def sample_in_bounds(ask: Callable[[int], np.ndarray], n: int, max_resamples: int):
@@ -310,7 +318,11 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
     hist = History(**{k: np.asarray(v) for k, v in rec.items()})
     tol = max(settings.converged_tol, settings.converged_tol * best_Z)
     conv = int(np.argmax(hist.best_so_far <= best_Z + tol))
+    window = hist.best_so_far[max(0, gen - 1 - settings.patience):]
+    recent_gain = float(window[0] - window[-1]) if np.isfinite(window[0]) else float("inf")
     return OptimisationResult(x=best_x, Z=best_Z, generations=gen, evaluations=evaluations,
                               converged_generation=conv + 1, converged_wall_s=float(hist.wall_s[conv]),
                               converged_cpu_s=float(hist.cpu_s[conv]), stop_reason=stop_reason,
-                              wall_s=wall, cpu_s=cpu, seed=settings.seed, history=hist)
+                              wall_s=wall, cpu_s=cpu, seed=settings.seed, history=hist,
+                              recent_gain=recent_gain,
+                              still_improving=reasons[-1] == "max_generations" and recent_gain > settings.tol_Z)

@@ -23,7 +23,8 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
   and why; ``physical_check_mean_flow``: the same with the lengths recovered at each
   tube's mean flow instead of its peak (a comparison, not SPEC.md's rule);
 - ``generations``, ``evaluations``, ``seed``, ``wall_time_s`` and ``optimiser`` (stop
-  reason, convergence generation, CPU time, resampled/clipped counts, unit-cube optimum);
+  reason, convergence generation, CPU time, resampled/clipped counts, unit-cube optimum,
+  ``still_improving``: the budget ran out while the best Z was still falling);
   ``history`` (per generation best/median Z, sigma, mean and std in the unit cube);
 - ``library``: ``path`` and ``sha256``; ``files``: the other outputs;
 - two targets: ``multi_objective.alpha_sweep`` (per alpha Z, Z1, Z2, pareto, tubes,
@@ -167,7 +168,8 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "evaluations": o.evaluations, "wall_time_s": o.wall_s, "cpu_time_s": o.cpu_s,
             "converged_generation": o.converged_generation, "converged_wall_time_s": o.converged_wall_s,
             "converged_cpu_time_s": o.converged_cpu_s,
-            "stop_reason": o.stop_reason, "population": tgt.population, "sigma0": tgt.sigma0,
+            "stop_reason": o.stop_reason, "still_improving": o.still_improving,
+            "recent_gain": o.recent_gain, "population": tgt.population, "sigma0": tgt.sigma0,
             "restarts": tgt.restarts, "runs": int(h.run.max()) + 1,
             "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
             "x_unit": design.x.tolist(), "labels": p.space.labels,

@@ -114,12 +114,15 @@ def test_cli_run_writes_everything(tmp_path, library, capsys):
     out = tmp_path / "res"
     assert main(["run", str(target), "--library", str(library), "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("generation") == 4 and "best Z" in err and "sigma" in err
+    assert sum(line.startswith("generation ") for line in err.splitlines()) == 4
+    assert "best Z" in err and "sigma" in err
     rec = json.loads((out / "design.json").read_text())
     for key in ("name", "Z", "actuators", "tubes", "thickness_mm", "p_input_kPa", "t_input_s",
                 "optimiser", "library"):
         assert key in rec
     assert rec["optimiser"]["generations"] == 4 and rec["optimiser"]["evaluations"] == 32
+    # Four generations are not enough here, and the run says so.
+    assert rec["optimiser"]["still_improving"] and "raise max_generations" in err
     assert {"d", "tau", "K_max", "T_at_max", "target_K", "target_T"} <= set(rec["actuators"][0])
     assert {"xi", "length_cm", "radius_mm"} <= set(rec["tubes"][0])
     assert len(rec["library"]["sha256"]) == 64

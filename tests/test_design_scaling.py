@@ -70,3 +70,13 @@ def test_seed_reproducible_and_global_rng_untouched():
     assert np.array_equal(a.x, b.x) and a.Z == b.Z
     assert not np.array_equal(a.x, c.x)
     assert np.array_equal(np.random.get_state()[1], state)
+
+
+def test_budget_running_out_while_improving_is_flagged():
+    f = lambda X: np.sum((X - 0.3) ** 2, axis=1)
+    short = minimise(f, 4, OptimiserSettings(seed=7, population=10, max_generations=6))
+    assert short.stop_reason == "max_generations" and short.still_improving
+    h = short.history.best_so_far
+    assert short.recent_gain == pytest.approx(h[0] - h[-1]) and short.recent_gain > 0
+    done = minimise(f, 4, OptimiserSettings(seed=7, population=10, max_generations=400))
+    assert done.stop_reason != "max_generations" and not done.still_improving
