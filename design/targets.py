@@ -12,7 +12,7 @@ search settings. One response per file, or two for the multi-objective problem::
     # optional:
     seed = 1
     population = 50
-    max_generations = 200
+    max_generations = 200     # default: 200, or 10 per design variable where that is more
     sigma0 = 0.4
     restarts = 2              # fresh CMA-ES starts after an early stop, same budget
     mode = "paper"            # or "physical": the variables are tube lengths
@@ -61,8 +61,13 @@ from network.tube_laws import PHYSICAL_LAWS
 #: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
 DEFAULT_TUBE_RADIUS_MM = 0.381
 MODES = ("paper", "physical")
-#: Default stop: at most this many generations.
+#: Default stop: at most this many generations, or GENERATIONS_PER_VARIABLE per design
+#: variable where that is more. Planted-design recoveries on parallel chains
+#: (bench/bench_design_scaling.py, twentieth session) came within 1 % of their final Z
+#: at generation 136 with 22 variables and 325 with 42, so a flat 200 cut large
+#: networks short; the shipped targets (at most 10 variables) keep 200.
 DEFAULT_MAX_GENERATIONS = 200
+GENERATIONS_PER_VARIABLE = 10
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
 #: on the synthetic library one run of two random-design recoveries stopped in a local
 #: optimum (Z 1.22 against 0.20 reachable) and fig6's alpha = 1 ended at Z1 = 3.02 where
@@ -138,8 +143,9 @@ class Target:
         Weights of the multi-objective sweep (empty for one response).
     seed : int
     population : int
-    max_generations : int
-        Generation budget of the run (all restarts together).
+    max_generations : int or None
+        Generation budget of the run (all restarts together); None: the default,
+        `generation_budget`.
     restarts : int
         New starts after a run stops early (see `design.optimiser.OptimiserSettings`).
     sigma0 : float
@@ -170,7 +176,7 @@ class Target:
     alpha: tuple[float, ...] = ()
     seed: int = 1
     population: int = 50
-    max_generations: int = DEFAULT_MAX_GENERATIONS
+    max_generations: int | None = None
     restarts: int = DEFAULT_RESTARTS
     sigma0: float = 0.4
     mode: str = "paper"
@@ -208,6 +214,8 @@ class Target:
                             ("population", 4, isinstance(self.population, int)),
                             ("max_generations", 1, isinstance(self.max_generations, int)),
                             ("restarts", 0, isinstance(self.restarts, int))):
+            if key == "max_generations" and self.max_generations is None:
+                continue
             if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
                 raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
         if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 <= 1):
@@ -262,6 +270,19 @@ class Target:
             return Topology.chain(self.n_act)
         names = actuator_names(self.n_act)
         return Topology(actuators=names, tubes=tuple(zip(self.topology, names)))
+
+    @property
+    def n_var(self) -> int:
+        """Design variables: one per tube, one per free thickness, two per input pulse."""
+        return self.n_tube + (self.n_act if self.free_thickness else 0) + 2 * len(self.responses)
+
+    @property
+    def generation_budget(self) -> int:
+        """``max_generations``, or by default the larger of DEFAULT_MAX_GENERATIONS and
+        GENERATIONS_PER_VARIABLE per design variable."""
+        if self.max_generations is not None:
+            return self.max_generations
+        return max(DEFAULT_MAX_GENERATIONS, GENERATIONS_PER_VARIABLE * self.n_var)
 
     @property
     def multi(self) -> bool:

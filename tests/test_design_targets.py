@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from design.__main__ import main
-from design.targets import TargetError, load_target, shipped_names
+from design.targets import ResponseTarget, TargetError, load_target, shipped_names
 
 
 @pytest.fixture(scope="module")
@@ -124,3 +124,20 @@ def test_unreachable_curvature_warns_and_still_designs(tmp_path):
     warning = [line for line in r.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1 and "K_max[0] = 2.5 exceeds" in warning[0]
     assert (tmp_path / "out" / "design.json").is_file()
+
+
+def test_generation_budget_scales_with_the_variables(synthetic_library):
+    from actuator_fe.library import read_library
+    from design.evaluate import build_problem
+
+    interp = read_library(synthetic_library).interpolator()
+    for name in shipped_names():
+        t = load_target(name)
+        assert t.n_var == build_problem(t, interp).space.n_var
+        assert t.generation_budget == (t.max_generations or 200)  # at most 10 variables: 200
+    base = load_target("fig5a").replace(max_generations=None, mode="physical")
+    forty = base.replace(responses=(ResponseTarget(K_max=np.full(40, 0.5), T_max=np.linspace(0.1, 0.8, 40)),),
+                         thickness_mm=np.full(40, 3.0), tube_radius_mm=0.381)
+    assert forty.n_var == build_problem(forty, interp).space.n_var == 42
+    assert forty.generation_budget == 420
+    assert forty.replace(max_generations=50).generation_budget == 50
