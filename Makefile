@@ -22,7 +22,7 @@ LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--librar
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-slow meshes library library-report design simulate sensitivity \
-        bench-fe bench-assembly bench-library bench-network bench-design clean
+        bench-fe bench-assembly bench-library bench-network bench-design bench-design-scaling clean
 
 help:  ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | \
@@ -80,6 +80,9 @@ bench-network: $(STAMP)  ## Reference vs batched network integration: speed rati
 
 bench-design: $(STAMP)  ## Run fig5a and fig5e designs and print the quality table
 	$(PY) bench/bench_design.py
+
+bench-design-scaling: $(STAMP)  ## Planted-design recovery on 4 to 40 actuators (chains and parallel chains)
+	$(PY) bench/bench_design_scaling.py
 
 clean:  ## Remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache build *.egg-info
