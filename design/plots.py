@@ -12,9 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from network.fluid import T_MAX_S
-
-#: Responses of more actuators get a colour scale instead of a legend.
-LEGEND_MAX_ACTUATORS = 10
+from network.plot_response import LEGEND_MAX_ACTUATORS
 
 
 def _plt():

@@ -10,6 +10,10 @@ import numpy as np
 
 from .response import Response
 
+#: Networks of more actuators are drawn in a colour ramp (first dark, last yellow)
+#: without a per-actuator legend, which would cover the curves.
+LEGEND_MAX_ACTUATORS = 10
+
 
 def _pyplot():
     try:
@@ -17,6 +21,15 @@ def _pyplot():
     except ImportError as exc:  # pragma: no cover
         raise ImportError("plotting needs matplotlib: pip install matplotlib") from exc
     return plt
+
+
+def _actuator_styles(names):
+    """Per-actuator plot keywords, and whether each gets a legend entry."""
+    n = len(names)
+    if n <= LEGEND_MAX_ACTUATORS:
+        return [{"label": str(name)} for name in names], True
+    ramp = _pyplot().cm.viridis(np.linspace(0.0, 0.85, n))
+    return [{"color": ramp[j], "lw": 1.0} for j in range(n)], False
 
 
 def plot_curvature(response: Response, ax=None):
@@ -34,11 +47,17 @@ def plot_curvature(response: Response, ax=None):
     """
     if ax is None:
         _, ax = _pyplot().subplots(figsize=(6, 3))
-    for j, name in enumerate(response.actuator_names or range(response.K.shape[1])):
-        ax.plot(response.t_s, response.kappa_per_m[:, j], label=str(name))
+    names = list(response.actuator_names or range(response.K.shape[1]))
+    styles, named = _actuator_styles(names)
+    for j, style in enumerate(styles):
+        ax.plot(response.t_s, response.kappa_per_m[:, j], **style)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("curvature $\\kappa$ [1/m]")
-    ax.legend(frameon=False)
+    if named:
+        ax.legend(frameon=False)
+    else:
+        ax.text(0.99, 0.97, f"{len(names)} actuators: dark (first) to yellow (last)",
+                transform=ax.transAxes, ha="right", va="top", fontsize=8)
     return ax
 
 
@@ -57,8 +76,9 @@ def plot_pressure(response: Response, ax=None):
     if ax is None:
         _, ax = _pyplot().subplots(figsize=(6, 3))
     ax.plot(response.t_s, response.p_in_Pa / 1e3, "k--", lw=1.0, label="input")
-    for j, name in enumerate(response.actuator_names or range(response.P.shape[1])):
-        ax.plot(response.t_s, response.p_Pa[:, j] / 1e3, label=str(name))
+    styles, _ = _actuator_styles(list(response.actuator_names or range(response.P.shape[1])))
+    for j, style in enumerate(styles):
+        ax.plot(response.t_s, response.p_Pa[:, j] / 1e3, **style)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("pressure p [kPa]")
     ax.legend(frameon=False)
