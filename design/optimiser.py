@@ -13,7 +13,8 @@ resampling. Where the paper is silent or unusable:
   generation always completes;
 - all randomness comes from ``numpy.random.default_rng(seed)``: pycma receives its normal
   sampler through the ``randn`` option and ``seed = nan``, so it neither reseeds nor draws
-  from NumPy's global generator; same seed, same run;
+  from NumPy's global generator (also after a diagonal phase, whose end makes pycma build
+  a sampler on the global generator; it is handed ours); same seed, same run;
 - pycma's data files go to ``log_dir`` (``verb_filenameprefix``), or nowhere; its
   ``cma_signals.in`` lookup in the working directory is switched off.
 
@@ -55,6 +56,9 @@ class OptimiserSettings:
     tol_x : float
         Stop when every coordinate's standard deviation (sigma sqrt(diag C), unit cube)
         is below this: the distribution has collapsed onto a point.
+    diagonal_generations : int
+        Generations of each run with a diagonal covariance matrix before the full one
+        (pycma's ``CMA_diagonal``); 0: full from the start (the paper's CMA-ES).
     restarts : int
         After a run stops before ``max_generations``, start again from a new uniform x0
         (same random stream) this many times, within the same generation budget; the
@@ -75,12 +79,13 @@ class OptimiserSettings:
     patience: int = 25
     tol_x: float = 1e-3
     restarts: int = 0
+    diagonal_generations: int = 0
     converged_tol: float = 1e-2
     log_dir: Path | None = None
 
     def __post_init__(self):
         for key, lo in (("population", 2), ("max_generations", 1), ("max_resamples", 0), ("patience", 1),
-                        ("restarts", 0)):
+                        ("restarts", 0), ("diagonal_generations", 0)):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"OptimiserSettings `{key}` must be an integer >= {lo}, got {v!r}")
@@ -245,6 +250,8 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
         "tolflatfitness": 10**9,
         "tolx": 1e-9,
     }
+    if settings.diagonal_generations:
+        opts["CMA_diagonal"] = settings.diagonal_generations
     if settings.log_dir is not None:
         log = Path(settings.log_dir)
         log.mkdir(parents=True, exist_ok=True)
@@ -275,6 +282,10 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
                 raise ValueError("the objective must return finite values, one per candidate")
             evaluations += Z.size
             es.tell(list(X), Z.tolist())
+            # pycma makes a new full sampler when a diagonal phase ends, with NumPy's global
+            # generator as its normal source: hand it ours again (else runs drift apart)
+            if getattr(es.sm, "randn", randn) is not randn:
+                es.sm.randn = randn
             if settings.log_dir is not None:
                 es.logger.add()  # pycma's data files (outcmaes*.dat) in log_dir
             i = int(np.argmin(Z))

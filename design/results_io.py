@@ -168,7 +168,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "evaluations": o.evaluations, "wall_time_s": o.wall_s, "cpu_time_s": o.cpu_s,
             "converged_generation": o.converged_generation, "converged_wall_time_s": o.converged_wall_s,
             "converged_cpu_time_s": o.converged_cpu_s,
-            "max_generations": tgt.generation_budget,
+            "max_generations": tgt.generation_budget, "diagonal_generations": tgt.diagonal_phase,
             "stop_reason": o.stop_reason, "still_improving": o.still_improving,
             "recent_gain": o.recent_gain, "population": tgt.population, "sigma0": tgt.sigma0,
             "restarts": tgt.restarts, "runs": int(h.run.max()) + 1,

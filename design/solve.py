@@ -85,7 +85,8 @@ def settings_for(problem: Problem, *, log_dir=None) -> OptimiserSettings:
     """The target's optimiser settings."""
     t = problem.target
     return OptimiserSettings(seed=t.seed, population=t.population, sigma0=t.sigma0,
-                             max_generations=t.generation_budget, restarts=t.restarts, log_dir=log_dir)
+                             max_generations=t.generation_budget, restarts=t.restarts,
+                             diagonal_generations=t.diagonal_phase, log_dir=log_dir)
 
 
 def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progress=None) -> Design:

@@ -15,6 +15,7 @@ search settings. One response per file, or two for the multi-objective problem::
     max_generations = 200     # default: 200, or 10 per design variable where that is more
     sigma0 = 0.4
     restarts = 2              # fresh CMA-ES starts after an early stop, same budget
+    diagonal_generations = 0  # default: 100 from 20 design variables on, else 0
     mode = "paper"            # or "physical": the variables are tube lengths
     tube_law = "minor-loss"   # physical law ("minor-loss", "minor-loss-printed" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
@@ -68,6 +69,15 @@ MODES = ("paper", "physical")
 #: networks short; the shipped targets (at most 10 variables) keep 200.
 DEFAULT_MAX_GENERATIONS = 200
 GENERATIONS_PER_VARIABLE = 10
+#: From DIAGONAL_FROM_VARIABLES design variables on, each CMA-ES run starts with
+#: DIAGONAL_GENERATIONS generations of a diagonal covariance (pycma's CMA_diagonal),
+#: which learns the variables' scales n times faster than the full matrix. Measured on
+#: planted-design recoveries (400 generations, twentieth session), generation within
+#: 1 % of the final Z and the final Z, full / diagonal first: 4 actuators (6 variables)
+#: 34 / 128, both 0.5878; 10 (12) 94 / 188, both 2.3246; 20 in 4 chains (22) 136 / 100,
+#: 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 193, 8.5820 / 8.5035.
+DIAGONAL_FROM_VARIABLES = 20
+DIAGONAL_GENERATIONS = 100
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
 #: on the synthetic library one run of two random-design recoveries stopped in a local
 #: optimum (Z 1.22 against 0.20 reachable) and fig6's alpha = 1 ended at Z1 = 3.02 where
@@ -79,6 +89,7 @@ DEFAULT_ALPHAS = tuple(np.round(np.linspace(0.0, 1.0, 11), 10))
 
 _TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max",
              "responses", "alpha", "seed", "population", "max_generations", "sigma0", "restarts",
+             "diagonal_generations",
              "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology"}
 _RESPONSE_KEYS = {"name", "K_max", "T_max"}
 _BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
@@ -148,6 +159,9 @@ class Target:
         `generation_budget`.
     restarts : int
         New starts after a run stops early (see `design.optimiser.OptimiserSettings`).
+    diagonal_generations : int or None
+        Generations of each run with a diagonal covariance first; None: the default,
+        `diagonal_phase`.
     sigma0 : float
         Initial CMA-ES step size in the unit cube.
     mode : {'paper', 'physical'}
@@ -178,6 +192,7 @@ class Target:
     population: int = 50
     max_generations: int | None = None
     restarts: int = DEFAULT_RESTARTS
+    diagonal_generations: int | None = None
     sigma0: float = 0.4
     mode: str = "paper"
     tube_law: str = "minor-loss"
@@ -213,8 +228,9 @@ class Target:
         for key, lo, ok in (("seed", 0, isinstance(self.seed, int)),
                             ("population", 4, isinstance(self.population, int)),
                             ("max_generations", 1, isinstance(self.max_generations, int)),
-                            ("restarts", 0, isinstance(self.restarts, int))):
-            if key == "max_generations" and self.max_generations is None:
+                            ("restarts", 0, isinstance(self.restarts, int)),
+                            ("diagonal_generations", 0, isinstance(self.diagonal_generations, int))):
+            if key in ("max_generations", "diagonal_generations") and getattr(self, key) is None:
                 continue
             if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
                 raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
@@ -283,6 +299,14 @@ class Target:
         if self.max_generations is not None:
             return self.max_generations
         return max(DEFAULT_MAX_GENERATIONS, GENERATIONS_PER_VARIABLE * self.n_var)
+
+    @property
+    def diagonal_phase(self) -> int:
+        """``diagonal_generations``, or by default DIAGONAL_GENERATIONS from
+        DIAGONAL_FROM_VARIABLES design variables on and 0 below."""
+        if self.diagonal_generations is not None:
+            return self.diagonal_generations
+        return DIAGONAL_GENERATIONS if self.n_var >= DIAGONAL_FROM_VARIABLES else 0
 
     @property
     def multi(self) -> bool:
@@ -421,7 +445,8 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
     else:
         raise TargetError("missing thickness_mm (or thickness = \"free\")")
     kwargs = {}
-    for key in ("seed", "population", "max_generations", "restarts", "sigma0", "mode", "tube_law", "xi_map"):
+    for key in ("seed", "population", "max_generations", "restarts", "diagonal_generations", "sigma0", "mode",
+                "tube_law", "xi_map"):
         if key in data:
             kwargs[key] = data[key]
     if "tube_radius_mm" in data:

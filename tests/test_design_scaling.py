@@ -80,3 +80,16 @@ def test_budget_running_out_while_improving_is_flagged():
     assert short.recent_gain == pytest.approx(h[0] - h[-1]) and short.recent_gain > 0
     done = minimise(f, 4, OptimiserSettings(seed=7, population=10, max_generations=400))
     assert done.stop_reason != "max_generations" and not done.still_improving
+
+
+def test_diagonal_phase_reaches_pycma():
+    f = lambda X: np.sum((X - 0.3) ** 2 * np.arange(1, 7), axis=1)
+    state = np.random.get_state()[1].copy()
+    full = minimise(f, 6, OptimiserSettings(seed=7, population=10, max_generations=30))
+    diag = minimise(f, 6, OptimiserSettings(seed=7, population=10, max_generations=30, diagonal_generations=10))
+    same = minimise(f, 6, OptimiserSettings(seed=7, population=10, max_generations=30, diagonal_generations=10))
+    assert not np.array_equal(full.history.mean, diag.history.mean)   # the option took effect
+    assert np.array_equal(diag.history.mean, same.history.mean)       # and stays reproducible
+    assert np.array_equal(np.random.get_state()[1], state)            # past the phase's end too
+    with pytest.raises(ValueError, match="diagonal_generations"):
+        OptimiserSettings(diagonal_generations=-1)

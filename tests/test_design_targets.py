@@ -135,9 +135,11 @@ def test_generation_budget_scales_with_the_variables(synthetic_library):
         t = load_target(name)
         assert t.n_var == build_problem(t, interp).space.n_var
         assert t.generation_budget == (t.max_generations or 200)  # at most 10 variables: 200
+        assert t.diagonal_phase == 0                               # the paper's CMA-ES
     base = load_target("fig5a").replace(max_generations=None, mode="physical")
     forty = base.replace(responses=(ResponseTarget(K_max=np.full(40, 0.5), T_max=np.linspace(0.1, 0.8, 40)),),
                          thickness_mm=np.full(40, 3.0), tube_radius_mm=0.381)
     assert forty.n_var == build_problem(forty, interp).space.n_var == 42
     assert forty.generation_budget == 420
+    assert forty.diagonal_phase == 100 and forty.replace(diagonal_generations=0).diagonal_phase == 0
     assert forty.replace(max_generations=50).generation_budget == 50
