@@ -75,7 +75,7 @@ GENERATIONS_PER_VARIABLE = 10
 #: planted-design recoveries (400 generations, twentieth session), generation within
 #: 1 % of the final Z and the final Z, full / diagonal first: 4 actuators (6 variables)
 #: 34 / 128, both 0.5878; 10 (12) 94 / 188, both 2.3246; 20 in 4 chains (22) 136 / 100,
-#: 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 193, 8.5820 / 8.5035.
+#: 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 190, 8.5820 / 8.5067.
 DIAGONAL_FROM_VARIABLES = 20
 DIAGONAL_GENERATIONS = 100
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
