@@ -73,9 +73,11 @@ GENERATIONS_PER_VARIABLE = 10
 #: DIAGONAL_GENERATIONS generations of a diagonal covariance (pycma's CMA_diagonal),
 #: which learns the variables' scales n times faster than the full matrix. Measured on
 #: planted-design recoveries (400 generations, twentieth session), generation within
-#: 1 % of the final Z and the final Z, full / diagonal first: 4 actuators (6 variables)
-#: 34 / 128, both 0.5878; 10 (12) 94 / 188, both 2.3246; 20 in 4 chains (22) 136 / 100,
-#: 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 190, 8.5820 / 8.5067.
+#: 1 % of the final Z and the final Z, full / diagonal first: 20 actuators in 4 chains
+#: (22 variables) 136 / 100, 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 190, 8.5820 /
+#: 8.5067. Below, the full matrix wins: after 100 diagonal generations 4 actuators (6
+#: variables) were at Z = 0.668 and 10 (12) at 2.538, where the full one had come within
+#: 1 % of 0.5878 and 2.3246 by generations 34 and 94.
 DIAGONAL_FROM_VARIABLES = 20
 DIAGONAL_GENERATIONS = 100
 #: Fresh CMA-ES starts after an early stop, within max_generations. The paper runs once;
