@@ -58,7 +58,8 @@ class OptimiserSettings:
         is below this: the distribution has collapsed onto a point.
     diagonal_generations : int
         Generations of each run with a diagonal covariance matrix before the full one
-        (pycma's ``CMA_diagonal``); 0: full from the start (the paper's CMA-ES).
+        (pycma's ``CMA_diagonal``, which refuses 1); 0: full from the start (the paper's
+        CMA-ES).
     restarts : int
         After a run stops before ``max_generations``, start again from a new uniform x0
         (same random stream) this many times, within the same generation budget; the
@@ -89,6 +90,8 @@ class OptimiserSettings:
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v < lo:
                 raise ValueError(f"OptimiserSettings `{key}` must be an integer >= {lo}, got {v!r}")
+        if self.diagonal_generations == 1:
+            raise ValueError("OptimiserSettings `diagonal_generations` must be 0 or >= 2 (pycma refuses 1)")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"OptimiserSettings `seed` must be an integer >= 0, got {self.seed!r}")
         if not (0 < self.sigma0 <= 1):

@@ -236,6 +236,8 @@ class Target:
                 continue
             if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
                 raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
+        if self.diagonal_generations == 1:
+            raise TargetError("diagonal_generations must be 0 or >= 2 (pycma refuses 1)")
         if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 <= 1):
             raise TargetError(f"sigma0 must lie in (0, 1], got {self.sigma0!r}")
         if self.mode not in MODES:

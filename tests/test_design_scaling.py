@@ -91,5 +91,6 @@ def test_diagonal_phase_reaches_pycma():
     assert not np.array_equal(full.history.mean, diag.history.mean)   # the option took effect
     assert np.array_equal(diag.history.mean, same.history.mean)       # and stays reproducible
     assert np.array_equal(np.random.get_state()[1], state)            # past the phase's end too
-    with pytest.raises(ValueError, match="diagonal_generations"):
-        OptimiserSettings(diagonal_generations=-1)
+    for bad in (-1, 1):
+        with pytest.raises(ValueError, match="diagonal_generations"):
+            OptimiserSettings(diagonal_generations=bad)

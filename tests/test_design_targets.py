@@ -50,6 +50,8 @@ BAD = {
     "topology_self": _THREE + 'topology = ["source", "a2", "a2"]\n',
     "topology_loop": _THREE + 'topology = ["source", "a3", "a2"]\n',
     "topology_type": _THREE + 'topology = 3\n',
+    "diagonal_one": _THREE + 'diagonal_generations = 1\n',
+    "diagonal_negative": _THREE + 'diagonal_generations = -5\n',
     "lengths": 'thickness_mm = [4.0, 2.9]\nK_max = [1.0, 1.0, 1.0]\nT_max = [0.1, 0.3, 0.5]\n',
     "K_range": 'thickness_mm = [4.0]\nK_max = [-0.5]\nT_max = [0.1]\n',
     "T_range": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [1.5]\n',
