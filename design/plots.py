@@ -14,6 +14,10 @@ import numpy as np
 from network.fluid import T_MAX_S
 from network.plot_response import LEGEND_MAX_ACTUATORS
 
+#: Convergence plots of more design variables put them all in two panels (means, standard
+#: deviations) instead of one panel each.
+PANELS_MAX_VARIABLES = 16
+
 
 def _plt():
     import os
@@ -102,9 +106,10 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     std = np.asarray(history["std"], float)
     g = np.arange(1, best.size + 1)
     n_var = mean.shape[1]
-    cols = min(4, n_var)
-    rows = 1 + int(np.ceil(n_var / cols))
-    fig = plt.figure(figsize=(3.4 * cols, 2.6 * rows))
+    compact = n_var > PANELS_MAX_VARIABLES
+    cols = 2 if compact else min(4, n_var)
+    rows = 2 if compact else 1 + int(np.ceil(n_var / cols))
+    fig = plt.figure(figsize=(6.8, 5.6) if compact else (3.4 * cols, 2.6 * rows))
     ax = fig.add_subplot(rows, 1, 1)
     ax.semilogy(g, best, ".", ms=3, color="C0", label="best of generation")
     ax.semilogy(g, med, "-", lw=1, color="C1", label="median of generation")
@@ -120,7 +125,25 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     starts = g[1:][np.diff(run) != 0] if run.size == g.size else []
     for s0 in starts:
         ax.axvline(s0, color="0.5", ls=":", lw=1)
-    for j in range(n_var):
+    if compact:  # one panel per variable would be a poster: every variable in two panels
+        ramp = plt.cm.viridis(np.linspace(0.0, 0.85, n_var))
+        a_mean, a_std = fig.add_subplot(2, 2, 3), fig.add_subplot(2, 2, 4)
+        for j in range(n_var):
+            a_mean.plot(g, mean[:, j], color=ramp[j], lw=0.8)
+            a_std.semilogy(g, std[:, j], color=ramp[j], lw=0.8)
+        a_mean.set_ylim(-0.05, 1.05)
+        a_mean.set_ylabel("mean (unit cube)")
+        a_std.set_ylabel("standard deviation")
+        a_mean.set_title(f"{n_var} variables: {labels[0]} (dark) ... {labels[-1]} (yellow)", fontsize=8)
+        a_std.set_title("values: design.json", fontsize=8)
+        for a in (a_mean, a_std):
+            a.set_xlabel("generation", fontsize=8)
+            a.tick_params(labelsize=7)
+            a.grid(alpha=0.3, which="both")
+            for s0 in starts:
+                a.axvline(s0, color="0.5", ls=":", lw=0.8)
+        ax.set_title("dotted: CMA-ES restarts", fontsize=9)
+    for j in range(0 if compact else n_var):
         a = fig.add_subplot(rows, cols, cols + j + 1)
         a.plot(g, mean[:, j], color="C2", lw=1.2)
         a.fill_between(g, mean[:, j] - std[:, j], mean[:, j] + std[:, j], color="C2", alpha=0.25)

@@ -245,3 +245,22 @@ def test_branched_network_designs_and_round_trips(tmp_path, library, interp):
     for a, b in zip(rec["actuators"], net["actuators"]):
         assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
         assert b["T_at_max"] == pytest.approx(a["T_at_max"], abs=1e-3)
+
+
+@pytest.mark.parametrize("n_var", [6, 42])
+def test_convergence_plot_of_few_and_many_variables(tmp_path, n_var):
+    """One panel per variable up to PANELS_MAX_VARIABLES, two shared panels beyond."""
+    from design.plots import PANELS_MAX_VARIABLES, save_convergence
+
+    rng = np.random.default_rng(0)
+    n_gen = 12
+    best = np.sort(rng.uniform(1, 2, n_gen))[::-1]
+    history = {"best_Z": best, "median_Z": best + 0.5, "best_so_far": np.minimum.accumulate(best),
+               "mean": rng.uniform(size=(n_gen, n_var)), "std": rng.uniform(0.01, 0.4, (n_gen, n_var)),
+               "run": np.r_[np.zeros(6, int), np.ones(6, int)]}
+    path = save_convergence(tmp_path / "c.png", history, [f"v{j}" for j in range(n_var)],
+                            design_x=np.full(n_var, 0.5))
+    import matplotlib.image as mpimg
+    height = mpimg.imread(path).shape[0]
+    # 2.6 in per row of panels at 120 dpi: a poster of 12 rows for 42 panels, two rows instead
+    assert (height < 800) == (n_var > PANELS_MAX_VARIABLES)
