@@ -122,9 +122,10 @@ def _lu(A, piv):
     Rows whose multiplier is zero are skipped, which changes no bit of the result (each
     skipped update subtracts 0 * a finite entry) and keeps a sparse matrix cheap:
     W = I - h d J of a network is column diagonally dominant (each actuator's outflows
-    reach its neighbours or the source), so partial pivoting never swaps rows, and a
-    tree of tubes in its natural order (each tube from an earlier node) factors without
-    fill. A forty-actuator network then costs O(n^2) tests, not O(n^3) products.
+    reach its neighbours or the source), so partial pivoting never swaps rows. Chains,
+    and parallel chains from the source, then factor without fill, in O(n^2) tests
+    instead of O(n^3) products; an actuator feeding several others fills the rows of
+    those among themselves.
     """
     n = A.shape[0]
     for k in range(n):

@@ -15,7 +15,9 @@ def synthetic_library(tmp_path_factory):
 
 def test_shipped_targets_load():
     names = shipped_names()
-    assert {"fig5a", "fig5e", "s14", "s14-free", "fig6"} <= set(names)
+    assert {"fig5a", "fig5e", "s14", "s14-free", "fig6", "forty"} <= set(names)
+    forty = load_target("forty")
+    assert forty.n_act == 40 and forty.network_topology().tubes[10] == ("source", "a11")
     t = load_target("fig5a")
     assert t.n_act == 4 and np.allclose(t.responses[0].T_max, [0.1, 0.3, 0.5, 0.7])
     assert load_target("s14-free").free_thickness
@@ -136,8 +138,9 @@ def test_generation_budget_scales_with_the_variables(synthetic_library):
     for name in shipped_names():
         t = load_target(name)
         assert t.n_var == build_problem(t, interp).space.n_var
-        assert t.generation_budget == (t.max_generations or 200)  # at most 10 variables: 200
-        assert t.diagonal_phase == 0                               # the paper's CMA-ES
+        if name in ("fig5a", "fig5e", "s14", "s14-free", "fig6"):  # the paper's: at most 10 variables
+            assert t.n_var <= 10 and t.generation_budget == (t.max_generations or 200)
+            assert t.diagonal_phase == 0                            # the paper's CMA-ES
     base = load_target("fig5a").replace(max_generations=None, mode="physical")
     forty = base.replace(responses=(ResponseTarget(K_max=np.full(40, 0.5), T_max=np.linspace(0.1, 0.8, 40)),),
                          thickness_mm=np.full(40, 3.0), tube_radius_mm=0.381)
