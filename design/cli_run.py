@@ -144,6 +144,10 @@ def run(args) -> int:
     rec = write_outputs(design, out, library_path, library_sha,
                         extra={"total_wall_time_s": time.perf_counter() - t0})
     _print_summary(rec, out)
+    if not rec["feasible"]:
+        print(f"no feasible design found: the best candidate {rec['message'] or 'is penalised'} "
+              f"(Z = {rec['Z']:.4g} is a penalty); its files are in {out} for inspection", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -222,4 +226,4 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
               f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
     print(f"wrote {out}/design.json, {out}/pareto.png")
-    return 0
+    return 0 if any(e["feasible"] for e in entries) else 1

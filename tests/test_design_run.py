@@ -112,11 +112,12 @@ def test_cli_run_writes_everything(tmp_path, library, capsys):
     target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\n'
                       'T_max = [0.12, 0.14]\npopulation = 8\nmax_generations = 4\nseed = 3\n')
     out = tmp_path / "res"
-    assert main(["run", str(target), "--library", str(library), "--out", str(out)]) == 0
+    rc = main(["run", str(target), "--library", str(library), "--out", str(out)])
     err = capsys.readouterr().err
     assert sum(line.startswith("generation ") for line in err.splitlines()) == 4
     assert "best Z" in err and "sigma" in err
     rec = json.loads((out / "design.json").read_text())
+    assert rc == (0 if rec["feasible"] else 1)  # 1 with a line on stderr: no feasible design
     for key in ("name", "Z", "actuators", "tubes", "thickness_mm", "p_input_kPa", "t_input_s",
                 "optimiser", "library"):
         assert key in rec
@@ -181,8 +182,9 @@ def test_physical_mode_and_free_thickness_run(tmp_path, library, extra, toml):
     target.write_text('name = "t"\n' + toml + 'K_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
                       'population = 8\nmax_generations = 3\n[bounds]\nP_input = [0.0, 3.0]\n')
     out = tmp_path / "o"
-    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet", *extra]) == 0
+    rc = main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet", *extra])
     rec = json.loads((out / "design.json").read_text())
+    assert rc == (0 if rec["feasible"] else 1)
     if extra:
         assert rec["mode"] == "physical" and rec["tube_law_optimised"] == "minor-loss"
         assert "physical_check" not in rec
@@ -264,3 +266,17 @@ def test_convergence_plot_of_few_and_many_variables(tmp_path, n_var):
     height = mpimg.imread(path).shape[0]
     # 2.6 in per row of panels at 120 dpi: a poster of 12 rows for 42 panels, two rows instead
     assert (height < 800) == (n_var > PANELS_MAX_VARIABLES)
+
+
+def test_no_feasible_design_exits_1_and_says_so(tmp_path, library, capsys):
+    from design.__main__ import main
+
+    target = tmp_path / "t.toml"  # pulses that always overinflate: nothing is feasible
+    target.write_text('name = "t"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
+                      'population = 8\nmax_generations = 2\n[bounds]\nP_input = [20.0, 25.0]\n'
+                      'T_input = [0.2, 0.25]\n')
+    out = tmp_path / "o"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"]) == 1
+    assert "no feasible design found" in capsys.readouterr().err
+    rec = json.loads((out / "design.json").read_text())
+    assert not rec["feasible"] and rec["message"]

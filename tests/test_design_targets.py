@@ -124,10 +124,11 @@ def test_unreachable_curvature_warns_and_still_designs(tmp_path):
                       'population = 8\nmax_generations = 3\nrestarts = 0\n')
     r = subprocess.run([sys.executable, "-m", "design", "run", str(target), "--library", str(lib),
                         "--out", str(tmp_path / "out")], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
     warning = [line for line in r.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1 and "K_max[0] = 2.5 exceeds" in warning[0]
-    assert (tmp_path / "out" / "design.json").is_file()
+    import json
+    rec = json.loads((tmp_path / "out" / "design.json").read_text())
+    assert r.returncode == (0 if rec["feasible"] else 1), r.stderr  # 1: no feasible design
 
 
 def test_generation_budget_scales_with_the_variables(synthetic_library):
