@@ -36,6 +36,14 @@ except ImportError:  # pragma: no cover - exercised only without numba
 #: Status codes per system.
 STATUS_OK, STATUS_RANGE, STATUS_STEP, STATUS_MAXSTEPS = 0, 1, 2, 3
 
+#: From this many actuators on, W is factored on its sparsity pattern (`_lu_pattern`);
+#: below, the dense loops are faster. 50 systems, best of 7, the two kernels alternated
+#: three times (twentieth session): 4 actuators 0.0586-0.0590 s on the pattern against
+#: 0.0531-0.0570 s dense, 40 in 4 chains 0.277-0.283 s against 0.364-0.378 s; single
+#: runs: 10 actuators 0.095 against 0.090 s, 20 in 4 chains 0.132 against 0.141 s.
+#: Both give the same bits.
+PATTERN_FROM_ACTUATORS = 16
+
 _D = 1.0 / (2.0 + math.sqrt(2.0))
 _E32 = 6.0 + math.sqrt(2.0)
 
@@ -174,6 +182,108 @@ def _solve(A, piv, b):
 
 
 @njit(cache=True)
+def _pattern(n_act, tfrom, tto):
+    """Where the LU factors of W = I - h d J can be nonzero when no rows are swapped.
+
+    Returns
+    -------
+    low_ptr, low_idx : ndarray of int64
+        Rows i > k of column k's multipliers: ``low_idx[low_ptr[k]:low_ptr[k + 1]]``,
+        ascending.
+    up_ptr, up_idx : ndarray of int64
+        Columns c > k of row k of U, the same way.
+    """
+    S = np.zeros((n_act, n_act), dtype=np.bool_)
+    for j in range(n_act):
+        S[j, j] = True
+    for e in range(tfrom.shape[0]):
+        if tfrom[e] >= 0 and tto[e] >= 0:
+            S[tfrom[e], tto[e]] = True
+            S[tto[e], tfrom[e]] = True
+    for k in range(n_act):  # symbolic elimination: the fill
+        for i in range(k + 1, n_act):
+            if S[i, k]:
+                for c in range(k + 1, n_act):
+                    if S[k, c]:
+                        S[i, c] = True
+    low_ptr = np.zeros(n_act + 1, dtype=np.int64)
+    up_ptr = np.zeros(n_act + 1, dtype=np.int64)
+    for k in range(n_act):
+        nl_, nu_ = 0, 0
+        for i in range(k + 1, n_act):
+            if S[i, k]:
+                nl_ += 1
+            if S[k, i]:
+                nu_ += 1
+        low_ptr[k + 1] = low_ptr[k] + nl_
+        up_ptr[k + 1] = up_ptr[k] + nu_
+    low_idx = np.empty(low_ptr[n_act], dtype=np.int64)
+    up_idx = np.empty(up_ptr[n_act], dtype=np.int64)
+    for k in range(n_act):
+        a, b = low_ptr[k], up_ptr[k]
+        for i in range(k + 1, n_act):
+            if S[i, k]:
+                low_idx[a] = i
+                a += 1
+            if S[k, i]:
+                up_idx[b] = i
+                b += 1
+    return low_ptr, low_idx, up_ptr, up_idx
+
+
+@njit(cache=True)
+def _lu_pattern(A, h_d, J, low_ptr, low_idx, up_ptr, up_idx):
+    """W = I - h_d J on the pattern of `_pattern`, factored there as `_lu` would.
+
+    Returns 1 (factored), 0 (singular, as `_lu`'s False) or 2 (a row swap is needed:
+    the caller then builds the whole W and uses `_lu`). Entries outside the pattern are
+    neither written nor read; in `_lu` they hold zeros whose products change no bit, so
+    the factors on the pattern are the same bits as `_lu`'s.
+    """
+    n = A.shape[0]
+    for k in range(n):
+        A[k, k] = -h_d * J[k, k]
+        A[k, k] += 1.0
+        for q in range(low_ptr[k], low_ptr[k + 1]):
+            A[low_idx[q], k] = -h_d * J[low_idx[q], k]
+        for q in range(up_ptr[k], up_ptr[k + 1]):
+            A[k, up_idx[q]] = -h_d * J[k, up_idx[q]]
+    for k in range(n):
+        big = abs(A[k, k])
+        for q in range(low_ptr[k], low_ptr[k + 1]):
+            if abs(A[low_idx[q], k]) > big:
+                return 2
+        if big == 0.0:
+            return 0
+        for q in range(low_ptr[k], low_ptr[k + 1]):
+            i = low_idx[q]
+            if A[i, k] == 0.0:
+                continue
+            A[i, k] /= A[k, k]
+            for r in range(up_ptr[k], up_ptr[k + 1]):
+                c = up_idx[r]
+                A[i, c] -= A[i, k] * A[k, c]
+    return 1
+
+
+@njit(cache=True)
+def _solve_pattern(A, b, low_ptr, low_idx, up_ptr, up_idx):
+    """Solve in place with the factors of `_lu_pattern` (`_solve`'s arithmetic)."""
+    n = A.shape[0]
+    for k in range(n):
+        if b[k] == 0.0:
+            continue
+        for q in range(low_ptr[k], low_ptr[k + 1]):
+            b[low_idx[q]] -= A[low_idx[q], k] * b[k]
+    for k in range(n - 1, -1, -1):
+        for q in range(up_ptr[k], up_ptr[k + 1]):
+            c = up_idx[q]
+            if A[k, c] != 0.0:
+                b[k] -= A[k, c] * b[c]
+        b[k] /= A[k, k]
+
+
+@njit(cache=True)
 def _emit(s, io, y, p_in, Pv, Ps, Kv, Ks, g0, gh, nl, tfrom, tto, xi0, beta,
           dV_out, P_out, K_out, Q_out, Pin_out, f, J, P, dP, Q):
     _rhs(y, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f, J, P, dP, Q, False)
@@ -240,6 +350,8 @@ def integrate_batch(Pv, Ps, Kv, Ks, g0, gh, nl, dv_min, dv_max, tfrom, tto, xi0,
     k3 = np.empty(n_act)
     J = np.empty((n_act, n_act))
     W = np.empty((n_act, n_act))
+    low_ptr, low_idx, up_ptr, up_idx = _pattern(n_act, tfrom, tto)
+    small = n_act < PATTERN_FROM_ACTUATORS
     piv = np.empty(n_act, dtype=np.int64)
     P = np.empty(n_act)
     dP = np.empty(n_act)
@@ -288,29 +400,42 @@ def integrate_batch(Pv, Ps, Kv, Ks, g0, gh, nl, dv_min, dv_max, tfrom, tto, xi0,
                 if h < 1e-14 * max(1.0, abs(t)):
                     stat = STATUS_STEP
                     break
-                for i in range(n_act):
-                    for c in range(n_act):
-                        W[i, c] = -h * _D * J[i, c]
-                    W[i, i] += 1.0
-                if not _lu(W, piv):
+                code = 2 if small else _lu_pattern(W, h * _D, J, low_ptr, low_idx, up_ptr, up_idx)
+                dense = code == 2
+                if dense:  # small, or a row swap: the whole matrix, partial pivoting
+                    for i in range(n_act):
+                        for c in range(n_act):
+                            W[i, c] = -h * _D * J[i, c]
+                        W[i, i] += 1.0
+                    code = 1 if _lu(W, piv) else 0
+                if code == 0:
                     h *= 0.5
                     continue
                 for j in range(n_act):
                     k1[j] = f0[j]
-                _solve(W, piv, k1)
+                if dense:
+                    _solve(W, piv, k1)
+                else:
+                    _solve_pattern(W, k1, low_ptr, low_idx, up_ptr, up_idx)
                 for j in range(n_act):
                     ytmp[j] = y[j] + 0.5 * h * k1[j]
                 _rhs(ytmp, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f1, J, P, dP, Q, False)
                 for j in range(n_act):
                     k2[j] = f1[j] - k1[j]
-                _solve(W, piv, k2)
+                if dense:
+                    _solve(W, piv, k2)
+                else:
+                    _solve_pattern(W, k2, low_ptr, low_idx, up_ptr, up_idx)
                 for j in range(n_act):
                     k2[j] += k1[j]
                     ynew[j] = y[j] + h * k2[j]
                 _rhs(ynew, p_in, s, Pv, Ps, g0, gh, nl, tfrom, tto, xi0, beta, f2, J, P, dP, Q, False)
                 for j in range(n_act):
                     k3[j] = f2[j] - _E32 * (k2[j] - f1[j]) - 2.0 * (k1[j] - f0[j])
-                _solve(W, piv, k3)
+                if dense:
+                    _solve(W, piv, k3)
+                else:
+                    _solve_pattern(W, k3, low_ptr, low_idx, up_ptr, up_idx)
                 err = 0.0
                 for j in range(n_act):
                     sc = atol + rtol * max(abs(y[j]), abs(ynew[j]))

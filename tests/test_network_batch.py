@@ -152,3 +152,52 @@ def test_python_fallback_of_the_kernel_agrees(interp):
                                    T, 1e-4, 1e-7, 0.0, 100000, *out, status, t_stop, steps, rej)
     assert status[0] == 0 and steps[0] == jit.n_steps[0]
     np.testing.assert_allclose(out[2], jit.K, rtol=1e-12, atol=1e-14)
+
+
+def _tree_with_a_fork_and_a_loop(n=18):
+    """Chains from the source, one actuator feeding three (fill in the factors), one loop."""
+    names = tuple(f"a{k + 1}" for k in range(n))
+    tubes = [("source", "a1")] + [(names[k - 1], names[k]) for k in range(1, 6)]
+    tubes += [("a3", "a7"), ("a3", "a8")] + [(names[k - 1], names[k]) for k in range(8, 12)]
+    tubes += [("source", "a13")] + [(names[k - 1], names[k]) for k in range(13, n)] + [("a12", "a18")]
+    return Topology(actuators=names, tubes=tuple(tubes))
+
+
+def test_large_network_factors_on_its_pattern_with_the_dense_bits(interp):
+    """From PATTERN_FROM_ACTUATORS actuators on, the kernel factors W on its sparsity
+    pattern; the result must be the dense factorisation's bit for bit (here against
+    the Python kernel forced onto the dense path) and match the reference integrator."""
+    from network import kernel
+    from network.batch import curve_arrays
+    if not kernel.HAVE_NUMBA:
+        pytest.skip("numba absent: one path only")
+    top = _tree_with_a_fork_and_a_loop()
+    n = top.n_act
+    assert n >= kernel.PATTERN_FROM_ACTUATORS
+    rng = np.random.default_rng(5)
+    t = rng.uniform(1.5e-3, 4e-3, (1, n))
+    xi = 10 ** rng.uniform(2.5, 3.5, (1, top.n_tube))
+    sched = PulseSchedule.rectangular(1.2, 0.1)
+    jit = simulate_batch(interp.curves(t), top, conductance=xi, schedule=sched, n_out=41,
+                         rtol=1e-4, atol=1e-7)
+    assert jit.ok[0]
+    d = curve_arrays(interp.curves(t), 1, n)
+    T = np.linspace(0, 1, 41)
+    out = [np.empty((1, 41, n)) for _ in range(3)] + [np.empty((1, 41, top.n_tube)), np.empty((1, 41))]
+    status, t_stop, steps, rej = (np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.int64),
+                                  np.zeros(1, np.int64))
+    limit = kernel.PATTERN_FROM_ACTUATORS
+    kernel.PATTERN_FROM_ACTUATORS = 10 ** 9  # the Python kernel reads it at call time: dense
+    try:
+        kernel.integrate_batch.py_func(d["Pv"], d["Ps"], d["Kv"], d["Ks"], d["g0"], d["gh"], d["nl"],
+                                       -1e-3, d["dv_max"], top.tube_from.astype(np.int64),
+                                       top.tube_to.astype(np.int64), xi, np.zeros((1, top.n_tube)),
+                                       sched.levels.copy(), sched.switch_times.copy(),
+                                       T, 1e-4, 1e-7, 0.0, 100000, *out, status, t_stop, steps, rej)
+    finally:
+        kernel.PATTERN_FROM_ACTUATORS = limit
+    assert status[0] == 0 and steps[0] == jit.n_steps[0]
+    np.testing.assert_array_equal(out[2], jit.K)
+    ref = solve_reference(interp.curves(t[0]), top, conductance=xi[0], schedule=sched.system(0),
+                          n_out=41, method="LSODA", rtol=1e-7, atol=1e-10)
+    assert ref.ok and np.max(np.abs(ref.K - jit.K[0])) <= 1e-3
