@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from network.fluid import T_MAX_S
-from network.plot_response import LEGEND_MAX_ACTUATORS
+from network.plot_response import LEGEND_MAX_ACTUATORS, RAMP_TOP, ramp_colours
 
 #: Convergence plots of more design variables put them all in two panels (means, standard
 #: deviations) instead of one panel each.
@@ -45,7 +45,7 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
-    colors = plt.cm.viridis(np.linspace(0.0, 0.85, K.shape[1]))
+    colors = ramp_colours(K.shape[1])
     for i in range(K.shape[1]):
         ax.plot(T, K[:, i], color=colors[i], lw=1.8, label=f"actuator {i + 1}")
         if dashed is not None:
@@ -61,7 +61,7 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
         ax.legend(fontsize=8, loc="upper right")
     else:  # forty entries hide the curves: the colour scale names the actuators instead
         mappable = plt.cm.ScalarMappable(cmap=plt.cm.viridis,
-                                         norm=plt.Normalize(1, 1 + (K.shape[1] - 1) / 0.85))
+                                         norm=plt.Normalize(1, 1 + (K.shape[1] - 1) / RAMP_TOP))
         bar = plt.colorbar(mappable, ax=ax, pad=0.12, boundaries=np.arange(0.5, K.shape[1] + 1))
         bar.set_ticks(np.unique(np.linspace(1, K.shape[1], 8).round()))
         bar.set_label("actuator")
@@ -126,11 +126,10 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     for s0 in starts:
         ax.axvline(s0, color="0.5", ls=":", lw=1)
     if compact:  # one panel per variable would be a poster: every variable in two panels
-        ramp = plt.cm.viridis(np.linspace(0.0, 0.85, n_var))
         a_mean, a_std = fig.add_subplot(2, 2, 3), fig.add_subplot(2, 2, 4)
-        for j in range(n_var):
-            a_mean.plot(g, mean[:, j], color=ramp[j], lw=0.8)
-            a_std.semilogy(g, std[:, j], color=ramp[j], lw=0.8)
+        for j, colour in enumerate(ramp_colours(n_var)):
+            a_mean.plot(g, mean[:, j], color=colour, lw=0.8)
+            a_std.semilogy(g, std[:, j], color=colour, lw=0.8)
         a_mean.set_ylim(-0.05, 1.05)
         a_mean.set_ylabel("mean (unit cube)")
         a_std.set_ylabel("standard deviation")

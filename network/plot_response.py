@@ -13,6 +13,8 @@ from .response import Response
 #: Networks of more actuators are drawn in a colour ramp (first dark, last yellow)
 #: without a per-actuator legend, which would cover the curves.
 LEGEND_MAX_ACTUATORS = 10
+#: The ramp: viridis from 0 to this fraction (its last yellow is too pale on white).
+RAMP_TOP = 0.85
 
 
 def _pyplot():
@@ -23,13 +25,17 @@ def _pyplot():
     return plt
 
 
+def ramp_colours(n: int) -> np.ndarray:
+    """RGBA colours of n curves along the ramp, shape (n, 4): first dark, last yellow."""
+    return _pyplot().cm.viridis(np.linspace(0.0, RAMP_TOP, n))
+
+
 def _actuator_styles(names):
     """Per-actuator plot keywords, and whether each gets a legend entry."""
     n = len(names)
     if n <= LEGEND_MAX_ACTUATORS:
         return [{"label": str(name)} for name in names], True
-    ramp = _pyplot().cm.viridis(np.linspace(0.0, 0.85, n))
-    return [{"color": ramp[j], "lw": 1.0} for j in range(n)], False
+    return [{"color": c, "lw": 1.0} for c in ramp_colours(n)], False
 
 
 def plot_curvature(response: Response, ax=None):
