@@ -413,6 +413,8 @@ def integrate_batch(Pv, Ps, Kv, Ks, g0, gh, nl, dv_min, dv_max, tfrom, tto, xi0,
                     continue
                 for j in range(n_act):
                     k1[j] = f0[j]
+                # the three solves branch here, not in a helper: one cost 4-50 % more on
+                # 50 systems of 4 actuators (0.0558-0.0806 s against 0.0531-0.0540 s)
                 if dense:
                     _solve(W, piv, k1)
                 else:
