@@ -1,10 +1,10 @@
 """Candidate vectors -> one batched network simulation -> objective Z.
 
 A `Problem` fixes everything but the design vector: the target, the library's curves,
-the topology (the target's tree, by default the paper's chain), the design space and the simulation settings. `evaluate` maps a
-population of unit-cube points to physical variables, simulates the whole population
-(times the number of target responses) in one call to `network.batch.simulate_batch`,
-and scores it with `design.objective`.
+the topology (the target's tree, by default the paper's chain), the design space and
+the simulation settings. `evaluate` maps a population of unit-cube points to physical
+variables, simulates the whole population (times the number of target responses) in
+one call to `network.batch.simulate_batch`, and scores it with `design.objective`.
 
 Infeasible candidates get a finite penalty above every feasible value, so that CMA-ES
 can rank them without crashing: ``Z = Z_bound + violation`` where ``Z_bound`` bounds Z

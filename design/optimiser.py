@@ -339,4 +339,5 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
                               converged_cpu_s=float(hist.cpu_s[conv]), stop_reason=stop_reason,
                               wall_s=wall, cpu_s=cpu, seed=settings.seed, history=hist,
                               recent_gain=recent_gain,
-                              still_improving=reasons[-1] == "max_generations" and recent_gain > settings.tol_Z)
+                              still_improving=(reasons[-1] == "max_generations"
+                                               and recent_gain > settings.tol_Z))

@@ -39,8 +39,9 @@ Multi-objective (two targets over the same tubes, one input pulse each)::
 
 Actuators are named ``a1 ... aN`` in the order of K_max. Tube i feeds actuator i: from the
 source or from another actuator, and every actuator must be reached from the source, so
-every network here is a tree with one tube per actuator. The paper's chain is ``["source", "a1", ..., "a{N-1}"]``; parallel
-chains (branches from the source) let long sequences start each branch at its own delay.
+every network here is a tree with one tube per actuator. The paper's chain is
+``["source", "a1", ..., "a{N-1}"]``; parallel chains (branches from the source) let long
+sequences start each branch at its own delay.
 
 This module reads and validates; it never touches the library (the library-dependent
 checks, a thickness or curvature outside its range, are in `design.evaluate`).
