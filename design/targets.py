@@ -72,7 +72,7 @@ DEFAULT_MAX_GENERATIONS = 200
 GENERATIONS_PER_VARIABLE = 10
 #: From DIAGONAL_FROM_VARIABLES design variables on, each CMA-ES run starts with
 #: DIAGONAL_GENERATIONS generations of a diagonal covariance (pycma's CMA_diagonal),
-#: which learns the variables' scales n times faster than the full matrix. Measured on
+#: whose learning rates are about n times the full matrix's (sep-CMA-ES). Measured on
 #: planted-design recoveries (400 generations, twentieth session), generation within
 #: 1 % of the final Z and the final Z, full / diagonal first: 20 actuators in 4 chains
 #: (22 variables) 136 / 100, 2.8686 / 2.8685; 40 in 4 chains (42) 325 / 190, 8.5820 /
