@@ -14,6 +14,8 @@ PRESET ?= library
 THICKNESSES ?=
 COUNT  ?=
 WORKERS ?=
+THREADS ?=
+FIGURES ?=
 SCHEDULER ?=
 MAX_DV ?=
 LIBRARY ?= library/actuators.h5
@@ -29,6 +31,8 @@ help:  ## List the targets
 	  awk 'BEGIN {FS = ":.*## "}; {printf "  %-16s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
+	  { echo "make: $(PYTHON) is missing or older than Python 3.11; give one, e.g. make PYTHON=python3.11 ..." >&2; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[all]'
@@ -45,10 +49,11 @@ test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine 
 meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 	$(PY) -m actuator_fe meshes --out meshes
 
-library: $(STAMP)  ## Build library/actuators.h5 by FE (PRESET, THICKNESSES, COUNT, WORKERS, SCHEDULER, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
+library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKNESSES, COUNT, WORKERS, THREADS, SCHEDULER, FIGURES, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
-	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
+	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(THREADS),--threads $(THREADS)) \
+	  $(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(if $(FIGURES),--figures $(FIGURES)) \
 	  $(if $(MAX_DV),--max-dv $(MAX_DV)) $(if $(GENT_STOP),--gent-stop $(GENT_STOP)) \
 	  $(if $(RESCUE_GENT),--rescue-gent-limit $(RESCUE_GENT)) \
 	  $(if $(INERTIA),--inertia-correction $(INERTIA)) $(if $(SNAP),--snap-search $(SNAP)) \

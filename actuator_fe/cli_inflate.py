@@ -52,8 +52,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
     parser.add_argument("--threads", type=int, default=0, metavar="N",
-                        help="BLAS/PARDISO/numba threads (default 0: the environment's). Runs on one "
-                             "thread repeat bitwise; on two, PARDISO's rounding varies from run to run, "
+                        help="BLAS/PARDISO/numba threads (default 0: the environment's). In the default "
+                             "reproducible mode a curve repeats bit for bit, on one thread or two; with "
+                             "--reproducible no, PARDISO's rounding on two threads varies from run to run, "
                              "and at a crease-like spot that can change where a curve stops")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 

@@ -1,7 +1,9 @@
 """`python -m design run TARGET`: CMA-ES inverse design into results/<name>/.
 
 Writes ``design.json``, ``system.toml`` (the network's format: ``python -m network
-simulate system.toml`` reproduces the response), ``response.png`` and ``convergence.png``
+simulate system.toml`` reproduces the response; ``system-1.toml`` and ``system-2.toml``,
+one per input, for two targets; in the paper's mode also ``system*-physical.toml``, the
+design re-simulated with the minor-loss law), ``response.png`` and ``convergence.png``
 (single target) or ``pareto.png`` (two targets), and pycma's data files under
 ``cma/``. One progress line per generation goes to stderr.
 """
@@ -20,8 +22,10 @@ HELP = "inverse design of tubes and input pulse for a target (a shipped name or 
 
 
 def add_arguments(parser):
-    parser.add_argument("target", help="shipped target name (fig5a, fig5e, s14, s14-free, fig6) "
-                                       "or a path to a target TOML file")
+    from design.targets import shipped_names
+
+    parser.add_argument("target", help=f"shipped target name ({', '.join(shipped_names())}) "
+                                       "or a path to a target TOML file (format: docs/target-format.md)")
     parser.add_argument("--out", help="output folder (default: results/<name>)")
     parser.add_argument("--library", help="actuator library .h5 (default: the shipped library/actuators.h5)")
     parser.add_argument("--seed", type=int, help="override the target's seed")

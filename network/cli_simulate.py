@@ -43,7 +43,7 @@ def run(args) -> int:
     from .response import tube_report
     from .system import load_system, resolve_library_path
 
-    system = load_system(args.system)
+    system = load_system(args.system, resolve_library=not args.library)  # --library overrides the file's
     if args.library:
         library_path = resolve_library_path(args.library, None)
     else:

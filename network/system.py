@@ -128,13 +128,16 @@ _ACTUATOR_KEYS = {"name", "thickness_mm"}
 _TUBE_KEYS = {"name", "from", "to", "length_cm", "radius_mm", "xi", "law"}
 
 
-def load_system(path) -> System:
+def load_system(path, *, resolve_library: bool = True) -> System:
     """Read and validate a system TOML file.
 
     Parameters
     ----------
     path : path-like
         The system file.
+    resolve_library : bool
+        False: the file's ``library`` is not looked up (and ``System.library`` is None),
+        for a caller that is given another library (``--library``).
 
     Returns
     -------
@@ -157,15 +160,17 @@ def load_system(path) -> System:
     except tomllib.TOMLDecodeError as exc:
         raise SystemFileError(f"{path}: malformed TOML: {exc}") from None
     try:
-        return system_from_dict(data, base=path.parent, default_name=path.stem)
+        return system_from_dict(data, base=path.parent, default_name=path.stem,
+                                resolve_library=resolve_library)
     except SystemFileError as exc:
         raise SystemFileError(f"{path}: {exc}") from None
 
 
-def system_from_dict(data: dict, *, base: Path | None = None, default_name: str = "system") -> System:
+def system_from_dict(data: dict, *, base: Path | None = None, default_name: str = "system",
+                     resolve_library: bool = True) -> System:
     """Build a :class:`System` from the parsed TOML table (see :func:`load_system`)."""
     _keys(data, _TOP_KEYS, "top level")
-    model = _table(data, "model")
+    model = _table(data, "model") if "model" in data else {}  # every [model] key has a default
     _keys(model, _MODEL_KEYS, "[model]")
     t_max_s = _number(model, "t_max_s", "[model]", default=T_MAX_S)
     t_end_s = _number(model, "t_end_s", "[model]", default=t_max_s)
@@ -231,7 +236,7 @@ def system_from_dict(data: dict, *, base: Path | None = None, default_name: str 
     if library is not None:
         if not isinstance(library, str) or not library:
             raise SystemFileError("`library` must be a file path string.")
-        library = resolve_library_path(library, base)
+        library = resolve_library_path(library, base) if resolve_library else None
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise SystemFileError("`name` must be a string.")

@@ -261,6 +261,19 @@ def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
     assert msg in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+
+def test_cli_unwritable_folders_are_one_line_before_any_work(tmp_path):
+    """An --out or --parts folder that cannot be made is refused before the build starts."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    for args, needle in ((["--out", str(blocker / "l.h5")], "--out"),
+                         (["--out", str(tmp_path / "l.h5"), "--parts", str(blocker / "parts")], "--parts")):
+        r = _cli(*args, "--thickness", "2", "--mesh", "coarse", "--no-figures")
+        assert r.returncode == 2, r.stderr
+        assert needle in r.stderr and "cannot be created" in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "l.h5").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
 def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
     """A library build goes as far as the solver (to K = 2 or the Gent limit) unless
     capped, and the cap is part of the configuration's fingerprint."""

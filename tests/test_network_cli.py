@@ -89,6 +89,31 @@ def test_library_relative_to_system_file(tmp_path, library, monkeypatch):
     assert main(["simulate", str(system), "--out", str(tmp_path / "o"), "--method", "fast"]) == 0
 
 
+
+def test_library_option_overrides_a_missing_file_library(tmp_path, library):
+    """--library wins over the file's own `library`, even one that does not exist."""
+    system = tmp_path / "s.toml"
+    system.write_text('library = "no-such-library.h5"\n' + (EXAMPLES / "fig3c.toml").read_text())
+    assert main(["simulate", str(system), "--out", str(tmp_path / "o"), "--method", "fast"]) == 2
+    out = tmp_path / "o2"
+    assert main(["simulate", str(system), "--out", str(out), "--method", "fast",
+                 "--library", str(library)]) == 0
+    assert json.loads((out / "response.json").read_text())["library"]["sha256"] == file_sha256(library)
+
+
+def test_model_table_is_optional(tmp_path, library):
+    """Every [model] key has a default, so the table may be left out: the same response."""
+    text = (EXAMPLES / "fig3c.toml").read_text()
+    start = text.index("[model]")
+    end = text.index("[[", start)
+    assert "t_max_s" in text[start:end]
+    runs = {}
+    for tag, body in (("with", text), ("without", text[:start] + text[end:])):
+        path = _with_library(tmp_path, f"fig3c-{tag}", library, body)
+        assert main(["simulate", str(path), "--out", str(tmp_path / tag), "--method", "fast"]) == 0
+        runs[tag] = json.loads((tmp_path / tag / "response.json").read_text())["actuators"]
+    assert [a["K_max"] for a in runs["with"]] == [a["K_max"] for a in runs["without"]]
+
 def test_multi_pulse_input(tmp_path, library):
     text = (EXAMPLES / "fig3d.toml").read_text().replace(
         "[input]\npressure_kPa = 60.0\nduration_s = 2.5\n",
