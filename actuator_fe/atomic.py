@@ -49,3 +49,12 @@ def write_text_atomic(path, text: str) -> Path:
     with atomic_output(path) as tmp:
         tmp.write_text(text)
     return Path(path)
+
+
+def save_figure_atomic(fig, path, **savefig_kw) -> Path:
+    """``fig.savefig`` through `atomic_output` (the format from ``path``'s suffix), so an
+    interrupted save leaves the previous figure, or none, never a truncated one."""
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **savefig_kw)
+    return path

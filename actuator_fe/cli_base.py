@@ -19,6 +19,27 @@ class UsageError(ValueError):
     """Bad user input; the message names the parameter and the constraint."""
 
 
+def writable_folder(folder, what: str = "--out"):
+    """Create ``folder`` if needed and return it as a Path; UsageError naming ``what``
+    when it is a file, cannot be created or is not writable (checked before the work
+    that will write there, not when the first file is due)."""
+    import os
+    from pathlib import Path
+
+    folder = Path(folder)
+    if str(folder).strip() == "":
+        raise UsageError(f"{what} must not be empty")
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{what} {folder} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{what} {folder} is not writable")
+    return folder
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
         self.exit(2, f"{self.prog}: error: {message}\n")

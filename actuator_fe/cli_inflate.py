@@ -20,13 +20,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.cli_base import UsageError
+from actuator_fe.cli_base import UsageError, writable_folder
 from actuator_fe.cli_solver import add_solver_arguments, solver_overrides
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 from actuator_fe.meshing import PRESETS
@@ -74,15 +73,7 @@ def _check_args(args) -> dict:
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
     if args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
-    out = args.out
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {out} cannot be created ({exc.strerror})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out} is not writable")
+    writable_folder(args.out, "--out")
     return overrides
 
 

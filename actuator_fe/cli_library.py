@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
 import shlex
 import sys
 from pathlib import Path
 
-from .cli_base import UsageError
+from .cli_base import UsageError, writable_folder
 from .cli_solver import add_solver_arguments, solver_overrides
 
 HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
@@ -58,17 +57,6 @@ def _command_line() -> str:
     return shlex.join(["python", "-m", "actuator_fe", *sys.argv[1:]])
 
 
-def _writable_folder(folder: Path, what: str) -> None:
-    """Create ``folder`` if needed; UsageError naming ``what`` when that fails or it is
-    not writable (checked before hours of FE work, not when the first file is due)."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{what} {folder} is not writable")
-
-
 def run(args) -> int:
     from .build import BuildError, library_settings, plan_build, run_build, summary_table
 
@@ -100,11 +88,11 @@ def run(args) -> int:
                               command=_command_line(),
                               schedule_from={"auto": "auto", "none": None}.get(args.schedule_from,
                                                                                args.schedule_from))
-        _writable_folder(out.parent, f"--out {out}: its folder")
+        writable_folder(out.parent, f"--out {out}: its folder")
         if not args.from_parts:  # the build writes its part files there as it goes
             from .build import default_parts_dir
 
-            _writable_folder(Path(args.parts) if args.parts else default_parts_dir(out),
+            writable_folder(Path(args.parts) if args.parts else default_parts_dir(out),
                              "--parts" if args.parts else f"--out {out}: the part-file folder")
         report = run_build(plan, workers=0 if args.from_parts else args.workers, threads=args.threads,
                            scheduler=None if args.from_parts else args.scheduler,

@@ -336,8 +336,29 @@ def read_library(path) -> ActuatorLibrary:
                 thickness_m=f["thickness"][()], dV=f["grid/dV"][()], P=f["grid/P"][()],
                 K=f["grid/K"][()], dV_max=f["grid/dV_max"][()], raw=tuple(raw), attrs=attrs, path=path)
         except KeyError as exc:
-            raise LibraryFormatError(f"{path} is missing dataset {exc}") from None
+            what = exc.args[0] if exc.args else exc
+            raise LibraryFormatError(f"{path} is missing a dataset or attribute ({what})") from None
+        except (AttributeError, TypeError, ValueError) as exc:  # a group where a dataset belongs, ...
+            raise LibraryFormatError(f"{path} has a malformed dataset or attribute ({exc})") from None
+    _check_grid(lib, path)
     return lib
+
+
+def _check_grid(lib: "ActuatorLibrary", path) -> None:
+    """The grid's shapes agree and the interpolator accepts it (increasing thicknesses,
+    two valid nodes per row): LibraryFormatError naming the file otherwise."""
+    n_t, n_v = np.shape(lib.thickness_m), np.shape(lib.dV)
+    shapes = {"thickness": n_t, "grid/dV": n_v, "grid/P": np.shape(lib.P), "grid/K": np.shape(lib.K),
+              "grid/dV_max": np.shape(lib.dV_max)}
+    if len(n_t) != 1 or len(n_v) != 1 or shapes["grid/P"] != n_t + n_v or shapes["grid/K"] != n_t + n_v \
+            or shapes["grid/dV_max"] != n_t:
+        raise LibraryFormatError(f"{path}: the grid's shapes do not fit together "
+                                 f"(need thickness (n_t,), grid/dV (n_dV,), grid/P and grid/K (n_t, n_dV), "
+                                 f"grid/dV_max (n_t,); got {shapes})")
+    try:
+        lib.interpolator()
+    except ValueError as exc:
+        raise LibraryFormatError(f"{path}: {exc}") from None
 
 
 def synthetic_curves(thicknesses_m, n_points: int = 200) -> list[RawCurve]:

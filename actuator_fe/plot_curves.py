@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .atomic import save_figure_atomic
+
 __all__ = ["plot_curves", "save_curves_png"]
 
 
@@ -64,5 +66,5 @@ def save_curves_png(path, volume_change, pressure, curvature, title: str = "") -
     fig = ax_p.figure
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=120)
+    save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)

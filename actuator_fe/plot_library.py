@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import save_figure_atomic
 from .library import ActuatorLibrary, read_library
 
 
@@ -172,7 +173,7 @@ def write_figures(library, out_dir) -> list[Path]:
 
     def save(fig, name):
         path = out_dir / name
-        fig.savefig(path, dpi=120, metadata={"Software": None})
+        save_figure_atomic(fig, path, dpi=120, metadata={"Software": None})
         plt.close(fig)
         written.append(path)
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.cli_base import UsageError
+from actuator_fe.cli_base import UsageError, writable_folder
 
 HELP = "inverse design of tubes and input pulse for a target (a shipped name or a TOML file)"
 
@@ -64,7 +64,13 @@ def load_problem(args):
         if v is not None:
             changes[key] = v
     if changes:
-        target = target.replace(**changes)
+        from design.targets import TargetError
+
+        try:
+            target = target.replace(**changes)
+        except TargetError as exc:
+            flags = ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in changes.items())
+            raise TargetError(f"{target.source} with {flags}: {exc}") from None
     library_path = resolve_library(args.library)
     library = read_library(library_path)
     problem = build_problem(target, library.interpolator())
@@ -135,8 +141,10 @@ def run(args) -> int:
     t0 = time.perf_counter()
     problem, library_path, library_sha = load_problem(args)
     target = problem.target
+    if args.out is not None and not args.out.strip():
+        raise UsageError("--out must not be empty")
     out = Path(args.out) if args.out else Path("results") / target.name
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     from design.solve import settings_for
 
     settings = settings_for(problem, log_dir=out / "cma")
@@ -153,6 +161,34 @@ def run(args) -> int:
               f"(Z = {rec['Z']:.4g} is a penalty); its files are in {out} for inspection", file=sys.stderr)
         return 1
     return 0
+
+
+#: What the sensitivity command adds to a run folder (removed with the run's own files).
+SENSITIVITY_OUTPUTS = ("sensitivity*.json", "sensitivity*.png")
+
+
+def prepare_out(out: Path) -> None:
+    """Create the run folder ``out`` (UsageError naming ``--out`` when it cannot be) and
+    remove what an earlier design run left there: the files its design.json lists, that
+    design.json, the sensitivity maps of it and its pycma logs. Nothing is removed from a
+    folder without a design run's design.json, so a folder never mixes two runs' files
+    and no other file is touched."""
+    import json
+    import shutil
+
+    writable_folder(out, "--out")
+    try:
+        old = json.loads((out / "design.json").read_text())
+        listed = [v for v in old["files"].values() if isinstance(v, str)]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return  # not a design run's folder, or one we cannot read: leave it alone
+    names = {Path(v).name for v in listed if Path(v).name == v} | {"design.json"}
+    victims = [out / n for n in names] + [f for g in SENSITIVITY_OUTPUTS for f in out.glob(g)]
+    for f in victims:
+        if f.is_file():
+            f.unlink()
+    if (out / "cma").is_dir():
+        shutil.rmtree(out / "cma")
 
 
 def _print_summary(rec, out):
@@ -222,7 +258,7 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}")
     else:
         print(f"{rec['name']}: no alpha found a feasible design (all penalised); "
-              "raise population or max_generations")
+              "raise population or max_generations", file=sys.stderr)
     for e in entries:
         b = e["best_design_of_sweep"]
         beaten = (f"  (alpha {b['alpha']:g}'s design does better: {b['Z']:.4f} < {e['Z']:.4f})"

@@ -2,11 +2,14 @@
 
 Reads RESULTS_DIR/design.json, maps the design's objective over p_input in 0-320 kPa and
 t_input in 0-12.5 s (the paper's Fig. S17a) with the tubes fixed, and writes
-RESULTS_DIR/sensitivity.png and RESULTS_DIR/sensitivity.json.
+RESULTS_DIR/sensitivity.png and RESULTS_DIR/sensitivity.json (for a two-target design,
+sensitivity-1.* or sensitivity-2.*, by ``--response``).
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import time
 from pathlib import Path
 
@@ -15,6 +18,9 @@ import numpy as np
 from actuator_fe.cli_base import UsageError
 
 HELP = "map Z of a found design over input pressure (0-320 kPa) and duration (0-12.5 s)"
+#: Most grid points of one map (one batch of systems; about 0.9 GB at this size for four
+#: actuators and the design loop's output times).
+MAX_SYSTEMS = 20000
 
 
 def add_arguments(parser):
@@ -36,32 +42,45 @@ def run(args) -> int:
     from design.sensitivity import design_from_record, sensitivity_map
 
     folder = Path(args.design)
-    rec = read_design(folder)
     if args.n_pressure < 2 or args.n_duration < 2:
         raise UsageError("--n-pressure and --n-duration must be >= 2")
-    if not (args.p_max_kPa > 0 and args.t_max_s > 0):
-        raise UsageError("--p-max-kPa and --t-max-s must be positive")
+    if args.n_pressure * args.n_duration > MAX_SYSTEMS:
+        raise UsageError(f"--n-pressure x --n-duration must be at most {MAX_SYSTEMS} grid points, "
+                         f"got {args.n_pressure * args.n_duration}")
+    if not (math.isfinite(args.p_max_kPa) and math.isfinite(args.t_max_s)
+            and args.p_max_kPa > 0 and args.t_max_s > 0):
+        raise UsageError("--p-max-kPa and --t-max-s must be finite and positive")
+    rec = read_design(folder)
+    lib_rec = rec.get("library") if isinstance(rec.get("library"), dict) else {}
     lib_arg = args.library
-    if lib_arg is None and Path(rec.get("library", {}).get("path", "")).is_file():
-        lib_arg = rec["library"]["path"]
+    if lib_arg is None and isinstance(lib_rec.get("path"), str) and Path(lib_rec["path"]).is_file():
+        lib_arg = lib_rec["path"]
     lib_path = resolve_library(lib_arg)
     sha = file_sha256(lib_path)
-    if sha != rec.get("library", {}).get("sha256"):
-        print(f"warning: library {lib_path} differs from the design's (checksum)")
     interp = read_library(lib_path).interpolator()
+    two = "responses" in rec
     k = args.response - 1
-    if k not in (0, 1) or (k == 1 and "responses" not in rec):
-        raise UsageError(f"--response must be 1{' or 2' if 'responses' in rec else ''}, got {args.response}")
-    problem, cand = design_from_record(rec, interp, response=k)
+    if k not in (0, 1) or (k == 1 and not two):
+        raise UsageError(f"--response must be 1{' or 2' if two else ''}, got {args.response}")
+    try:
+        problem, cand = design_from_record(rec, interp, response=k)
+        pulse = rec["responses"][k] if two else rec
+        point = (float(pulse["p_input_kPa"]), float(pulse["t_input_s"]))
+    except UsageError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+        what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise UsageError(f"{folder / 'design.json'} is not a usable design record ({what})") from None
+    if sha != lib_rec.get("sha256"):
+        print(f"warning: library {lib_path} differs from the design's (checksum)", file=sys.stderr)
     p = np.linspace(0.0, args.p_max_kPa, args.n_pressure)
     t = np.linspace(0.0, args.t_max_s, args.n_duration)
     t0 = time.perf_counter()
     smap = sensitivity_map(problem, cand, p, t)
     wall = time.perf_counter() - t0
-    pulse = rec["responses"][k] if "responses" in rec else rec
-    point = (pulse["p_input_kPa"], pulse["t_input_s"])
-    plots.save_sensitivity(folder / "sensitivity.png", p, t, smap.Z, design_point=point)
-    write_json(folder / "sensitivity.json", {
+    stem = f"sensitivity-{args.response}" if two else "sensitivity"  # one map per target
+    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point)
+    write_json(folder / f"{stem}.json", {
         "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
         "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
         "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
@@ -70,5 +89,5 @@ def run(args) -> int:
     print(f"{p.size * t.size} systems in {wall:.1f} s; {np.count_nonzero(~smap.ok)} left the library's range; "
           f"smallest Z = {smap.Z[i, j]:.4f} at {p[i]:.4g} kPa, {t[j]:.4g} s (design: {point[0]:.4g} kPa, "
           f"{point[1]:.4g} s)")
-    print(f"wrote {folder / 'sensitivity.png'}")
+    print(f"wrote {folder / (stem + '.png')}, {folder / (stem + '.json')}")
     return 0

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from actuator_fe.atomic import save_figure_atomic
 from network.fluid import T_MAX_S
 from network.plot_response import LEGEND_MAX_ACTUATORS, RAMP_TOP, ramp_colours
 
@@ -78,7 +79,7 @@ def save_response(path, design_panels):
     for ax, panel in zip(axes[0], design_panels):
         plot_response(ax=ax, **panel)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    save_figure_atomic(fig, path, dpi=130)
     plt.close(fig)
     return Path(path)
 
@@ -154,7 +155,7 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
         a.tick_params(labelsize=7)
         a.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
 
@@ -185,7 +186,7 @@ def _save_single(path, plot, figsize, *args, **kw):
     fig, ax = plt.subplots(figsize=figsize)
     plot(*args, ax=ax, **kw)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    save_figure_atomic(fig, path, dpi=130)
     plt.close(fig)
     return Path(path)
 

@@ -70,11 +70,18 @@ def write_json(path, record: dict) -> Path:
 
 def read_design(folder) -> dict:
     """design.json of a results folder."""
+    from design.targets import TargetError
+
     path = Path(folder) / "design.json"
     if not path.is_file():
-        from design.targets import TargetError
         raise TargetError(f"{path} does not exist (run `make design` first)")
-    return json.loads(path.read_text())
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TargetError(f"{path} cannot be read as JSON ({exc})") from None
+    if not isinstance(rec, dict):
+        raise TargetError(f"{path} is not a design record (a JSON object)")
+    return rec
 
 
 def response_record(design, evaluation, k: int, response) -> dict:

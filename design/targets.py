@@ -96,6 +96,11 @@ _TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max
              "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology"}
 _RESPONSE_KEYS = {"name", "K_max", "T_max"}
 _BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
+#: Widest bounds accepted for the tube variables: 1 km of tube, xi up to 1e9 (beyond,
+#: the flow is numerically nil or the tube law's arithmetic overflows).
+_BOUND_LIMITS = {"length_cm": (0.0, 1e5), "xi": (0.0, 1e9)}
+#: Largest CMA-ES population (each generation is one batch of this many simulations).
+MAX_POPULATION = 10000
 _DEFAULT_BOUNDS = {"xi": XI_BOUNDS, "thickness_mm": THICKNESS_BOUNDS_MM,
                    "P_input": P_INPUT_BOUNDS, "T_input": T_INPUT_BOUNDS,
                    "length_cm": LENGTH_BOUNDS_CM}
@@ -206,8 +211,9 @@ class Target:
     source: str = ""
 
     def __post_init__(self):
-        if not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
-            raise TargetError(f"name must be non-empty letters, digits, '-', '_' or '.', got {self.name!r}")
+        if not self.name or not all(c.isalnum() or c in "-_." for c in self.name) or self.name.startswith("."):
+            raise TargetError(f"name must be letters, digits, '-', '_' or '.', not starting with '.' "
+                              f"(it names the results folder), got {self.name!r}")
         if len(self.responses) not in (1, 2):
             raise TargetError(f"a target has one response or two (multi-objective), got {len(self.responses)}")
         n = self.responses[0].n_act
@@ -237,9 +243,12 @@ class Target:
                 continue
             if not ok or isinstance(getattr(self, key), bool) or getattr(self, key) < lo:
                 raise TargetError(f"{key} must be an integer >= {lo}, got {getattr(self, key)!r}")
+        if self.population > MAX_POPULATION:
+            raise TargetError(f"population must be at most {MAX_POPULATION} (one batch of simulations "
+                              f"per generation), got {self.population}")
         if self.diagonal_generations == 1:
             raise TargetError("diagonal_generations must be 0 or >= 2 (pycma refuses 1)")
-        if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 <= 1):
+        if not (isinstance(self.sigma0, (int, float)) and not isinstance(self.sigma0, bool) and 0 < self.sigma0 <= 1):
             raise TargetError(f"sigma0 must lie in (0, 1], got {self.sigma0!r}")
         if self.mode not in MODES:
             raise TargetError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -260,12 +269,17 @@ class Target:
             if key not in _BOUND_KEYS:
                 raise TargetError(f"unknown bounds key {key!r}; known: {sorted(_BOUND_KEYS)}")
             try:
+                if not (isinstance(val, (list, tuple)) and all(
+                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in val)):
+                    raise TypeError("not a list of numbers")
                 lo, hi = (float(v) for v in val)
                 VariableMap(lower=lo, upper=hi,
                             kind=self.xi_map if key in ("xi", "length_cm") else "linear")
             except (TypeError, ValueError, ScalingError) as exc:
                 raise TargetError(f"bounds.{key} must be [lower, upper] with lower < upper "
                                   f"(and lower > 0 for a log map), got {val!r}") from exc
+            if key in _BOUND_LIMITS and not (_BOUND_LIMITS[key][0] <= lo and hi <= _BOUND_LIMITS[key][1]):
+                raise TargetError(f"bounds.{key} must lie within {list(_BOUND_LIMITS[key])}, got {[lo, hi]}")
             b[key] = (lo, hi)
         if b["P_input"][0] < 0 or b["T_input"][0] < 0 or b["T_input"][1] > 1:
             raise TargetError("bounds: P_input must be >= 0 and T_input within [0, 1]")
@@ -370,8 +384,10 @@ def resolve_target_path(spec: str) -> tuple[Path, str]:
     """A shipped name or a path -> (path, source label)."""
     path = Path(spec)
     if path.suffix == ".toml" or path.exists() or "/" in spec:
-        if not path.is_file():
+        if not path.exists():
             raise TargetError(f"target file {spec!r} does not exist")
+        if not path.is_file():
+            raise TargetError(f"target {spec!r} is not a file")
         return path, str(path)
     shipped = resources.files("design") / "targets" / f"{spec}.toml"
     if not shipped.is_file():
@@ -392,8 +408,10 @@ def load_target(spec: str) -> Target:
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise TargetError(f"{path}: not valid TOML: {exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise TargetError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise TargetError(f"{path}: cannot be read ({exc.strerror})") from None
     try:
         return parse_target(data, source=source, default_name=path.stem)
     except TargetError as exc:
@@ -428,6 +446,8 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
             for key in ("K_max", "T_max"):
                 if key not in r:
                     raise TargetError(f"responses[{k}]: missing {key}")
+            if not isinstance(r.get("name", ""), str):
+                raise TargetError(f"responses[{k}]: name must be a string, got {r['name']!r}")
             try:
                 responses.append(ResponseTarget(K_max=_numbers(r, "K_max"), T_max=_numbers(r, "T_max"),
                                                 label=str(r.get("name", f"target {k + 1}"))))
@@ -473,7 +493,11 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         kwargs["topology"] = v
     if "alpha" in data:
         kwargs["alpha"] = tuple(_numbers(data, "alpha").tolist())
+        if not kwargs["alpha"]:
+            raise TargetError("alpha must list at least one weight (leave it out for 0, 0.1, ..., 1)")
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise TargetError(f"name must be a string, got {name!r}")
+    if not isinstance(data.get("description", ""), str):
+        raise TargetError(f"description must be a string, got {data['description']!r}")
     return Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source, **kwargs)

@@ -12,11 +12,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.cli_base import UsageError
+from actuator_fe.atomic import atomic_output
+from actuator_fe.cli_base import UsageError, writable_folder
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 
 HELP = "simulate one network system (TOML) and write its response to --out DIR"
@@ -45,6 +47,8 @@ def run(args) -> int:
 
     system = load_system(args.system, resolve_library=not args.library)  # --library overrides the file's
     if args.library:
+        if not Path(args.library).expanduser().is_file():
+            raise UsageError(f"--library {args.library} does not exist.")
         library_path = resolve_library_path(args.library, None)
     else:
         library_path = system.library or default_library_path()
@@ -58,41 +62,50 @@ def run(args) -> int:
         raise UsageError("--inertia needs a reference method (LSODA, BDF or Radau).")
     if inertia and np.any(~np.isfinite(system.tube_radius_m)):
         raise UsageError("the inertial tube law needs `radius_mm` on every tube.")
+    if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
+        raise UsageError(f"--threshold must be a finite curvature K > 0, got {args.threshold}.")
+    out = writable_folder(args.out, "--out")
     if args.rtol is None:
         args.rtol = 1e-5 if args.method == "fast" else 1e-8
     library = read_library(library_path)
     interp = library.interpolator()
-    curves = _curves(interp, system)
+    curves = _curves(interp, system, args.system)
     xi0, beta = system.coefficients()
     response = _simulate(system, curves, (xi0, beta), args.method, args.rtol, inertia)
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     report = tube_report(response, system.tube_radius_m, xi0, fluid=system.fluid)
     summary = response.summary(args.threshold)
-    csv_path = out / "timeseries.csv"
-    _write_csv(csv_path, response, report)
-    png_path = out / "response.png"
-    _write_png(png_path, response, system.name)
+    csv_path, png_path, json_path = out / "timeseries.csv", out / "response.png", out / "response.json"
     result = _result(system, args, library_path, file_sha256(library_path), response,
                      summary, report, xi0, beta, inertia)
     result["files"] = {"timeseries": csv_path.name, "figure": png_path.name}
-    (out / "response.json").write_text(json.dumps(result, indent=2, default=_json_default) + "\n")
+    # all three written to temporary files first, renamed together at the end: a failure
+    # leaves the previous run's set (or none), never a mix of two runs
+    with atomic_output(csv_path) as csv_tmp, atomic_output(png_path) as png_tmp, \
+            atomic_output(json_path) as json_tmp:
+        _write_csv(csv_tmp, response, report)
+        _write_png(png_tmp, response, system.name)
+        json_tmp.write_text(json.dumps(_strict(result), indent=2, default=_json_default, allow_nan=False)
+                            + "\n")
     for a in result["actuators"]:
         print(f"{a['name']}: kappa_max = {a['kappa_max_per_m']:.4g} 1/m "
               f"(K = {a['K_max']:.4g}) at t = {a['t_at_max_s']:.4g} s")
     for t in result["tubes"]:
         flag = "" if t["laminar"] else f"  Re > 2300 for {t['time_above_Re_2300_s']:.3g} s"
-        print(f"{t['name']}: max Re = {t['max_reynolds']:.4g}, eps*xi = "
-              f"{t['eps_xi'] if t['eps_xi'] is None else format(t['eps_xi'], '.3g')}{flag}")
-    print(f"wrote {out / 'response.json'}, {csv_path}, {png_path}")
+        print(f"{t['name']}: max Re = {_g(t['max_reynolds'], '.4g')}, eps*xi = {_g(t['eps_xi'], '.3g')}{flag}")
+    print(f"wrote {json_path}, {csv_path}, {png_path}")
     if not response.ok:
-        print(f"simulation stopped: {response.message}")
+        print(f"simulation stopped: {response.message}", file=sys.stderr)
         return 1
     return 0
 
 
-def _curves(interp, system):
+def _g(x, spec):
+    """``x`` formatted, or "n/a" where it is not known (no radius: no Reynolds number)."""
+    return "n/a" if x is None else format(x, spec)
+
+
+def _curves(interp, system, path):
     from actuator_fe.interpolation import LibraryRangeError
     try:
         return interp.curves(system.thickness_m)
@@ -102,7 +115,7 @@ def _curves(interp, system):
         lo, hi = interp.thickness_range_m
         names = [n for n, t in zip(system.topology.actuators, system.thickness_m)
                  if not lo - 1e-12 <= t <= hi + 1e-12] or bad
-        raise UsageError(f"actuator(s) {names}: {exc}") from None
+        raise UsageError(f"{path}: actuator(s) {names}: {exc}") from None
 
 
 def _simulate(system, curves, coefficients, method, rtol, inertia):
@@ -143,13 +156,14 @@ def _write_csv(path, response, report):
 
 
 def _write_png(path, response, title):
+    """response.png (``path`` may be a temporary name: the format is PNG whatever it is)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .plot_response import plot_response
     axes = plot_response(response, title=title)
-    axes[0].figure.savefig(path, dpi=120)
+    axes[0].figure.savefig(path, format="png", dpi=120)
     plt.close(axes[0].figure)
 
 
@@ -204,6 +218,19 @@ def _result(system, args, library_path, sha, response, summary, report, xi0, bet
         "ok": bool(response.ok), "message": response.message, "solver_stats": response.stats,
         "actuators": actuators, "tubes": tubes,
     }
+
+
+def _strict(value):
+    """``value`` with every non-finite float as None (JSON has no NaN or infinity)."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _strict(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def _json_default(value):

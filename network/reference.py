@@ -192,6 +192,16 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
     ok, message = True, "ok"
     stats = {"nfev": 0, "njev": 0, "nlu": 0, "n_pieces": 0}
     pieces = schedule.intervals(0, T[-1])
+    # A terminal event well outside the library's range (a tenth of its width beyond
+    # either end): a run-away state (a huge pressure or tube) stops at once instead of
+    # being integrated to the piece's end on the continued laws. Inside that margin the
+    # range check after each piece decides, as before, so in-range results are unchanged.
+    margin = 0.1 * (laws.hi - laws.lo)
+
+    def runaway(t, y):
+        d = y[:n_act]
+        return float(np.min(np.minimum(laws.hi + margin - d, d - (laws.lo - margin))))
+    runaway.terminal = True
     for k, (a, b, level) in enumerate(pieces):
         last = k == len(pieces) - 1
         mask = (T >= a) & ((T <= b) if last else (T < b))
@@ -201,7 +211,7 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
         if t_eval.size == 0 or t_eval[-1] != b:
             t_eval = np.append(t_eval, b)      # the piece's end state starts the next piece
         sol = solve_ivp(fun, (a, b), y, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
-                        jac=jac, **kwargs)
+                        jac=jac, events=runaway, **kwargs)
         stats["nfev"] += int(sol.nfev)
         stats["njev"] += int(sol.njev)
         stats["nlu"] += int(sol.nlu)
@@ -210,6 +220,16 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
         Y[idx] = sol.y.T[:idx.size]
         y_end = sol.y[:, -1] if sol.t.size else y
         P_in[idx] = level
+        if sol.status == 1:  # the run-away event
+            t_bad = float(sol.t_events[0][0])
+            j = int(np.argmin(np.minimum(laws.hi - sol.y_events[0][0][:n_act],
+                                         sol.y_events[0][0][:n_act] - laws.lo)))
+            ok, message = False, (f"left the library's dV range at T <= {t_bad:.6g} "
+                                  f"(t = {t_bad * t_max_s:.4g} s; actuator {topology.actuators[j]}, "
+                                  f"valid dV in [{laws.lo:g}, {laws.hi[j]:.4g}])")
+            Y[T >= t_bad] = np.nan
+            P_in[T >= t_bad] = np.nan
+            break
         if sol.status != 0:
             ok, message = False, f"solve_ivp ({method}) failed at T = {sol.t[-1]:.6g}: {sol.message}"
             break
@@ -217,7 +237,11 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
         inside = np.all(laws.in_range(Y[mask][:, :n_act]), axis=1)
         if not (inside.all() and np.all(laws.in_range(y[:n_act]))):
             t_bad = T[mask][np.argmin(inside)] if not inside.all() else b
-            ok, message = False, f"left the library's dV range at T <= {t_bad:.6g}"
+            state = Y[mask][np.argmin(inside), :n_act] if not inside.all() else y[:n_act]
+            j = int(np.argmin(laws.in_range(state)))
+            ok, message = False, (f"left the library's dV range at T <= {t_bad:.6g} "
+                                  f"(t = {t_bad * t_max_s:.4g} s; actuator {topology.actuators[j]}, "
+                                  f"valid dV in [{laws.lo:g}, {laws.hi[j]:.4g}])")
             Y[T >= t_bad] = np.nan
             P_in[T >= t_bad] = np.nan
             break

@@ -119,6 +119,16 @@ class System:
         return xi0, beta
 
 
+#: Largest input pressure accepted [kPa]: the library's pressures stay below 100 kPa, and
+#: astronomically large inputs stall the reference integrator in tiny steps.
+MAX_PRESSURE_KPA = 1e5
+#: Widest tube accepted [mm]: the model is for narrow tubes (the paper's are 0.38 and 0.79
+#: mm), and a tube of 0.1 m or more stalls the reference integrator in tiny steps.
+MAX_RADIUS_MM = 10.0
+#: Most output times of one simulation (each is a row of timeseries.csv).
+MAX_N_OUT = 1_000_000
+#: Actuator name that would collide with the input's columns in timeseries.csv.
+RESERVED_INPUT_NAME = "in"
 _TOP_KEYS = {"library", "name", "description", "input", "model", "actuator", "tube"}
 _INPUT_KEYS = {"pressure_kPa", "duration_s", "pulse"}
 _PULSE_KEYS = {"start_s", "duration_s", "pressure_kPa"}
@@ -175,8 +185,10 @@ def system_from_dict(data: dict, *, base: Path | None = None, default_name: str 
     t_max_s = _number(model, "t_max_s", "[model]", default=T_MAX_S)
     t_end_s = _number(model, "t_end_s", "[model]", default=t_max_s)
     n_out = model.get("n_out", 1001)
-    if not isinstance(n_out, int) or isinstance(n_out, bool) or n_out < 2:
-        raise SystemFileError(f"[model] `n_out` must be an integer >= 2, got {n_out!r}.")
+    if not isinstance(n_out, int) or isinstance(n_out, bool) or not 2 <= n_out <= MAX_N_OUT:
+        raise SystemFileError(f"[model] `n_out` must be an integer in [2, {MAX_N_OUT}], got {n_out!r}.")
+    if not isinstance(data.get("description", ""), str):
+        raise SystemFileError(f"`description` must be a string, got {data['description']!r}.")
     default_law = model.get("tube_law", "minor-loss")
     if default_law not in TUBE_LAWS:
         raise SystemFileError(f"[model] `tube_law` must be one of {list(TUBE_LAWS)}, got {default_law!r}.")
@@ -195,6 +207,9 @@ def system_from_dict(data: dict, *, base: Path | None = None, default_name: str 
         name = act.get("name", f"a{k + 1}")
         if not isinstance(name, str) or not name:
             raise SystemFileError(f"{where}: `name` must be a non-empty string.")
+        if name == RESERVED_INPUT_NAME:
+            raise SystemFileError(f"{where}: the name {name!r} is reserved (the input's columns "
+                                  "P_in and p_in_kPa in timeseries.csv); rename the actuator.")
         names.append(name)
         thickness.append(_number(act, "thickness_mm", f"{where} ({name})") * 1e-3)
 
@@ -203,19 +218,26 @@ def system_from_dict(data: dict, *, base: Path | None = None, default_name: str 
     xi, length, radius = (np.full(len(tubes), np.nan) for _ in range(3))
     for k, tube in enumerate(tubes):
         tname = tube.get("name", f"t{k + 1}")
+        if not isinstance(tname, str) or not tname:
+            raise SystemFileError(f"[[tube]] {k + 1}: `name` must be a non-empty string, got {tname!r}.")
+        if tname in tube_names:
+            raise SystemFileError(f"[[tube]] {k + 1}: the name {tname!r} is already taken by another tube.")
         where = f"[[tube]] {k + 1} ({tname})"
         _keys(tube, _TUBE_KEYS, where)
         for key in ("from", "to"):
             if not isinstance(tube.get(key), str):
                 raise SystemFileError(f"{where}: `{key}` must name a node ('{SOURCE}' or an actuator).")
         ends.append((tube["from"], tube["to"]))
-        tube_names.append(str(tname))
+        tube_names.append(tname)
         law = tube.get("law", default_law)
         if law not in TUBE_LAWS:
             raise SystemFileError(f"{where}: `law` must be one of {list(TUBE_LAWS)}, got {law!r}.")
         laws.append(law)
         if "radius_mm" in tube:
             radius[k] = _number(tube, "radius_mm", where) * 1e-3
+            if radius[k] > MAX_RADIUS_MM * 1e-3:
+                raise SystemFileError(f"{where}: `radius_mm` must be at most {MAX_RADIUS_MM:g} (a narrow tube; "
+                                      f"the actuators' channels are 3 mm wide), got {radius[k] * 1e3:g}.")
         if law == "xi":
             xi[k] = _number(tube, "xi", where)
             if "length_cm" in tube:
@@ -232,6 +254,12 @@ def system_from_dict(data: dict, *, base: Path | None = None, default_name: str 
         raise SystemFileError(str(exc)) from None
 
     schedule = _schedule(_table(data, "input"), t_max_s)
+    late = [a * t_max_s for a, _, level in schedule.intervals(0, np.inf)
+            if level != 0 and a * t_max_s >= t_end_s]
+    if late:
+        import warnings
+        warnings.warn(f"[input]: pressure from t = {late[0]:g} s on comes after the horizon "
+                      f"t_end_s = {t_end_s:g} s and is never applied", stacklevel=2)
     library = data.get("library")
     if library is not None:
         if not isinstance(library, str) or not library:
@@ -280,13 +308,31 @@ def _schedule(table: dict, t_max_s: float) -> PulseSchedule:
                 start = _number(pulse, "start_s", where, default=0.0, minimum=0.0)
                 starts.append(start / t_max_s)
                 durations.append(_number(pulse, "duration_s", where) / t_max_s)
-                pressures.append(_number(pulse, "pressure_kPa", where, minimum=None) * 1e3 / G_PA)
+                pressures.append(_pressure(pulse, where))
+            order = np.argsort(starts, kind="stable")
+            for i, j in zip(order[:-1], order[1:]):  # the same check as PulseSchedule's, in seconds
+                if starts[j] < starts[i] + durations[i]:
+                    raise SystemFileError(f"[[input.pulse]] {j + 1} starts at {starts[j] * t_max_s:g} s, before "
+                                          f"pulse {i + 1} ends at {(starts[i] + durations[i]) * t_max_s:g} s.")
             return PulseSchedule.pulses(starts, durations, pressures)
-        pressure = _number(table, "pressure_kPa", "[input]", minimum=None) * 1e3 / G_PA
+        pressure = _pressure(table, "[input]")
         duration = _number(table, "duration_s", "[input]") / t_max_s
         return PulseSchedule.rectangular(pressure, duration)
     except ScheduleError as exc:
         raise SystemFileError(f"[input]: {exc}") from None
+
+
+def _pressure(table, where) -> float:
+    """A pulse's pressure in units of G; >= 0, since the library holds inflation only (a
+    negative input would deflate the actuators below dV = 0 at once)."""
+    value = table.get("pressure_kPa")
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
+        raise SystemFileError(f"{where}: `pressure_kPa` must be >= 0 (the library covers inflation only, "
+                              f"dV >= 0), got {value!r}.")
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > MAX_PRESSURE_KPA:
+        raise SystemFileError(f"{where}: `pressure_kPa` must be at most {MAX_PRESSURE_KPA:g} (100 MPa, far "
+                              f"beyond any elastomer actuator), got {value!r}.")
+    return _number(table, "pressure_kPa", where, minimum=None) * 1e3 / G_PA
 
 
 def _keys(table, allowed, where):

@@ -270,7 +270,8 @@ def test_cli_unwritable_folders_are_one_line_before_any_work(tmp_path):
                          (["--out", str(tmp_path / "l.h5"), "--parts", str(blocker / "parts")], "--parts")):
         r = _cli(*args, "--thickness", "2", "--mesh", "coarse", "--no-figures")
         assert r.returncode == 2, r.stderr
-        assert needle in r.stderr and "cannot be created" in r.stderr and "Traceback" not in r.stderr
+        assert needle in r.stderr and "Traceback" not in r.stderr
+        assert "cannot be created" in r.stderr or "is not a folder" in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "l.h5").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
 

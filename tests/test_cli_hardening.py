@@ -1,0 +1,225 @@
+"""Bad input to the design and network commands: one line on stderr, exit status 2, and
+no stray or mixed files (the review of the twenty-first session)."""
+
+import json
+import re
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from actuator_fe.library import LibraryFormatError, read_library, write_synthetic_library
+from design.__main__ import main as design_main
+from network.__main__ import main as network_main
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "network" / "examples"
+SMALL = ('thickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.3]\n'
+         'population = 6\nmax_generations = 2\nrestarts = 0\nmode = "physical"\n')
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    return write_synthetic_library(tmp_path_factory.mktemp("lib") / "synthetic.h5")
+
+
+def _one_line_error(capsys, needle):
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert re.search(needle, err), err
+    return err
+
+
+def _target(tmp_path, text, name="small"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+# ------------------------------------------------------------------- design -----
+@pytest.mark.parametrize("extra, needle", [
+    ('name = ".."\n', "not starting with '.'"),
+    ("sigma0 = true\n", "sigma0"),
+    ("[bounds]\nlength_cm = [\"0.1\", \"200\"]\n", "bounds.length_cm"),
+    ("[bounds]\nlength_cm = [1e-300, 1e300]\n", r"bounds.length_cm must lie within"),
+    ("population = 100000\n", "population must be at most"),
+    ("description = 5\n", "description must be a string"),
+])
+def test_bad_target_values(tmp_path, capsys, library, extra, needle):
+    text = (extra + SMALL) if not extra.startswith("[") else SMALL + extra
+    text = text if "population = 100000" not in extra else SMALL.replace("population = 6\n", "") + extra
+    path = _target(tmp_path, text)
+    assert design_main(["run", str(path), "--library", str(library), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_unreadable_targets(tmp_path, capsys, library):
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"name = \"x\xff\"\n")
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    for path, needle in ((binary, "not valid TOML"), (folder, "is not a file")):
+        assert design_main(["run", str(path), "--library", str(library), "--out", str(tmp_path / "o")]) == 2
+        _one_line_error(capsys, needle)
+
+
+def test_override_that_breaks_the_target_names_file_and_flag(tmp_path, capsys, library):
+    path = _target(tmp_path, SMALL + "xi_map = \"linear\"\n[bounds]\nlength_cm = [0, 200]\n")
+    assert design_main(["run", str(path), "--library", str(library), "--xi-map", "log",
+                        "--out", str(tmp_path / "o")]) == 2
+    err = _one_line_error(capsys, "--xi-map log")
+    assert str(path) in err and "bounds.length_cm" in err
+
+
+@pytest.mark.parametrize("make_out, needle", [
+    (lambda d: (d / "a-file").write_text("x") and d / "a-file", "exists and is not a folder"),
+    (lambda d: (d / "b-file").write_text("x") and d / "b-file" / "sub", "cannot be created"),
+    (lambda d: "", "--out must not be empty"),
+])
+def test_bad_out_folders(tmp_path, capsys, library, make_out, needle):
+    path = _target(tmp_path, SMALL)
+    out = make_out(tmp_path)
+    assert design_main(["run", str(path), "--library", str(library), "--out", str(out)]) == 2
+    _one_line_error(capsys, needle)
+
+
+def test_a_rerun_replaces_the_previous_runs_files_only(tmp_path, capsys, library):
+    path = _target(tmp_path, SMALL)
+    out = tmp_path / "o"
+    assert design_main(["run", str(path), "--library", str(library), "--out", str(out), "--quiet"]) in (0, 1)
+    assert design_main(["sensitivity", str(out), "--n-pressure", "3", "--n-duration", "2"]) == 0
+    (out / "notes.txt").write_text("mine")
+    assert (out / "sensitivity.json").is_file()
+    first = json.loads((out / "design.json").read_text())
+    assert design_main(["run", str(path), "--library", str(library), "--out", str(out), "--quiet",
+                        "--seed", "7"]) in (0, 1)
+    assert not (out / "sensitivity.json").exists() and not (out / "sensitivity.png").exists()
+    assert (out / "notes.txt").read_text() == "mine"  # not a file of ours: left alone
+    second = json.loads((out / "design.json").read_text())
+    assert second["optimiser"]["seed"] == 7 and first["optimiser"]["seed"] != 7
+    assert sorted(p.name for p in out.iterdir() if p.is_file()) == sorted(
+        ["notes.txt", "design.json", *second["files"].values()])
+    assert not list(out.rglob(".*.tmp"))
+
+
+@pytest.mark.parametrize("record, needle", [
+    ('{"name": "x", "Z": 1', "cannot be read as JSON"),
+    ("[]", "not a design record"),
+    ("{}", "not a usable design record"),
+])
+def test_sensitivity_of_a_broken_record(tmp_path, capsys, library, record, needle):
+    (tmp_path / "design.json").write_text(record)
+    assert design_main(["sensitivity", str(tmp_path), "--library", str(library)]) == 2
+    _one_line_error(capsys, needle)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--n-pressure", "1000", "--n-duration", "1000"], "at most 20000 grid points"),
+    (["--p-max-kPa", "inf"], "finite and positive"),
+])
+def test_sensitivity_grid_limits(tmp_path, capsys, args, needle):
+    assert design_main(["sensitivity", str(tmp_path), *args]) == 2
+    _one_line_error(capsys, needle)
+
+
+# ------------------------------------------------------------------ network -----
+def _system(tmp_path, library, text, name="s"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'library = "{library}"\n' + text)
+    return path
+
+
+FIG3C = (EXAMPLES / "fig3c.toml").read_text()
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda t: t.replace("pressure_kPa = 60.0", "pressure_kPa = -60.0"), "must be >= 0"),
+    (lambda t: t.replace("pressure_kPa = 60.0", "pressure_kPa = 1e300"), "must be at most"),
+    (lambda t: t.replace('name = "a2"', 'name = "in"').replace('to = "a2"', 'to = "in"')
+     .replace('from = "a2"', 'from = "in"'), "reserved"),
+    (lambda t: t.replace("t_max_s = 25.0", "t_max_s = 25.0\nn_out = 100000000000"), "n_out"),
+    (lambda t: 'description = 5\n' + t, "description"),
+])
+def test_bad_system_values(tmp_path, capsys, library, edit, needle):
+    path = _system(tmp_path, library, edit(FIG3C))
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 2
+    _one_line_error(capsys, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_overlapping_pulses_are_reported_in_seconds(tmp_path, capsys, library):
+    text = FIG3C.replace("[input]\npressure_kPa = 60.0\nduration_s = 2.5\n",
+                         "[[input.pulse]]\nstart_s = 0.0\nduration_s = 2.0\npressure_kPa = 60.0\n"
+                         "[[input.pulse]]\nstart_s = 1.0\nduration_s = 1.0\npressure_kPa = 30.0\n")
+    assert "[[input.pulse]]" in text
+    path = _system(tmp_path, library, text)
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 2
+    _one_line_error(capsys, r"starts at 1 s, before pulse 1 ends at 2 s")
+
+
+def test_a_pulse_after_the_horizon_is_a_warning(tmp_path, capsys, library):
+    text = FIG3C.replace("[input]\npressure_kPa = 60.0\nduration_s = 2.5\n",
+                         "[[input.pulse]]\nstart_s = 30.0\nduration_s = 1.0\npressure_kPa = 60.0\n")
+    path = _system(tmp_path, library, text)
+    with pytest.warns(UserWarning, match="after the horizon"):
+        assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 0
+
+
+def test_xi_tubes_without_radius_and_bad_threshold(tmp_path, capsys, library):
+    text = re.sub(r"radius_mm = [0-9.]+\n", "", FIG3C)
+    text = re.sub(r"length_cm = [0-9.]+\n", "law = \"xi\"\nxi = 2.0\n", text)
+    path = _system(tmp_path, library, text)
+    out = tmp_path / "o"
+    assert network_main(["simulate", str(path), "--out", str(out), "--method", "fast"]) == 0
+    assert "max Re = n/a" in capsys.readouterr().out
+    assert json.loads((out / "response.json").read_text())["tubes"][0]["max_reynolds"] is None
+    for bad in ("nan", "inf", "-1"):
+        assert network_main(["simulate", str(path), "--out", str(out), "--threshold", bad]) == 2
+        _one_line_error(capsys, "--threshold")
+
+
+def test_out_is_checked_before_simulating(tmp_path, capsys, library):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    path = _system(tmp_path, library, FIG3C)
+    assert network_main(["simulate", str(path), "--out", str(blocker)]) == 2
+    _one_line_error(capsys, "--out .* exists and is not a folder")
+
+
+def test_leaving_the_range_names_the_actuator_and_the_time(tmp_path, capsys, library):
+    """A 3 mm tube overfills the first actuator at once: the reference integrator stops
+    there and says which actuator left which range, and when in seconds."""
+    path = _system(tmp_path, library, FIG3C.replace("radius_mm = 0.381", "radius_mm = 3.0"))
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert re.search(r"left the library's dV range at T <= \S+ \(t = \S+ s; actuator a1, valid dV in", err), err
+
+
+def test_too_wide_a_tube_is_refused(tmp_path, capsys, library):
+    path = _system(tmp_path, library, FIG3C.replace("radius_mm = 0.381", "radius_mm = 1000.0"))
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "radius_mm` must be at most 10")
+
+
+# ------------------------------------------------------------------ library -----
+def _broken_library(src, dst, edit):
+    dst.write_bytes(Path(src).read_bytes())
+    with h5py.File(dst, "r+") as f:
+        edit(f)
+    return dst
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda f: f["thickness"].write_direct(f["thickness"][()][::-1].copy()), "increasing"),
+    (lambda f: (f.__delitem__("grid/K"), f.create_dataset("grid/K", data=np.zeros(5))), "shapes"),
+    (lambda f: (f.__delitem__("raw"), f.create_dataset("raw", data=1)), "malformed"),
+    (lambda f: f.__delitem__("grid/dV_max"), "missing a dataset"),
+])
+def test_malformed_libraries_are_one_line(tmp_path, capsys, library, edit, needle):
+    bad = _broken_library(library, tmp_path / "bad.h5", edit)
+    with pytest.raises(LibraryFormatError, match=needle):
+        read_library(bad)
+    path = _system(tmp_path, bad, FIG3C)
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 2
+    _one_line_error(capsys, needle)
