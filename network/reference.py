@@ -220,25 +220,21 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
         Y[idx] = sol.y.T[:idx.size]
         y_end = sol.y[:, -1] if sol.t.size else y
         P_in[idx] = level
+        left = None  # (T, state) where an actuator left the library's range
         if sol.status == 1:  # the run-away event
-            t_bad = float(sol.t_events[0][0])
-            j = int(np.argmin(np.minimum(laws.hi - sol.y_events[0][0][:n_act],
-                                         sol.y_events[0][0][:n_act] - laws.lo)))
-            ok, message = False, (f"left the library's dV range at T <= {t_bad:.6g} "
-                                  f"(t = {t_bad * t_max_s:.4g} s; actuator {topology.actuators[j]}, "
-                                  f"valid dV in [{laws.lo:g}, {laws.hi[j]:.4g}])")
-            Y[T >= t_bad] = np.nan
-            P_in[T >= t_bad] = np.nan
-            break
-        if sol.status != 0:
+            left = float(sol.t_events[0][0]), sol.y_events[0][0][:n_act]
+        elif sol.status != 0:
             ok, message = False, f"solve_ivp ({method}) failed at T = {sol.t[-1]:.6g}: {sol.message}"
             break
-        y = y_end
-        inside = np.all(laws.in_range(Y[mask][:, :n_act]), axis=1)
-        if not (inside.all() and np.all(laws.in_range(y[:n_act]))):
-            t_bad = T[mask][np.argmin(inside)] if not inside.all() else b
-            state = Y[mask][np.argmin(inside), :n_act] if not inside.all() else y[:n_act]
-            j = int(np.argmin(laws.in_range(state)))
+        else:
+            y = y_end
+            inside = np.all(laws.in_range(Y[mask][:, :n_act]), axis=1)
+            if not (inside.all() and np.all(laws.in_range(y[:n_act]))):
+                left = ((T[mask][np.argmin(inside)], Y[mask][np.argmin(inside), :n_act])
+                        if not inside.all() else (b, y[:n_act]))
+        if left is not None:
+            t_bad, state = left
+            j = int(np.argmin(np.minimum(laws.hi - state, state - laws.lo)))  # the one furthest out
             ok, message = False, (f"left the library's dV range at T <= {t_bad:.6g} "
                                   f"(t = {t_bad * t_max_s:.4g} s; actuator {topology.actuators[j]}, "
                                   f"valid dV in [{laws.lo:g}, {laws.hi[j]:.4g}])")
