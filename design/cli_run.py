@@ -227,7 +227,16 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
             print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
                   file=sys.stderr, flush=True)
 
-    sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma")
+    from design.checkpoint import FOLDER, SweepCheckpoints, sweep_key
+
+    # each alpha is saved as it ends: an interrupted sweep, run again, resumes there
+    checkpoints = SweepCheckpoints(out / FOLDER, sweep_key(problem, settings, library_sha))
+
+    def resumed(k, a):
+        print(f"alpha {a:.2f}: resumed from {checkpoints.folder / f'alpha_{k:02d}.npz'}", file=sys.stderr)
+
+    sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
+               checkpoints=checkpoints, resumed=resumed)
     entries = []
     for k, d in enumerate(sw.designs):
         r = design_record(d, library_path=library_path, library_sha256=library_sha)
@@ -266,4 +275,5 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
               f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
     print(f"wrote {out}/design.json, {out}/pareto.png")
+    checkpoints.clear()  # the sweep is written: nothing left to resume
     return 0 if any(e["feasible"] for e in entries) else 1

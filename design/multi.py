@@ -15,7 +15,7 @@ import numpy as np
 
 from design.evaluate import Problem
 from design.optimiser import OptimiserSettings
-from design.solve import Design, solve
+from design.solve import Design, analyse, solve
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,7 +54,7 @@ def pareto_mask(Z1, Z2) -> np.ndarray:
 
 
 def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=None,
-          log_dir=None) -> Sweep:
+          log_dir=None, checkpoints=None, resumed=None) -> Sweep:
     """Solve the weighted problem for each alpha.
 
     Parameters
@@ -64,16 +64,31 @@ def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=Non
         ``progress(k_alpha, alpha, generation, best_Z, sigma)``.
     log_dir : Path, optional
         pycma's files go to ``log_dir/alpha_<k>``.
+    checkpoints : object with ``load(k, alpha)`` and ``save(k, alpha, result)``, optional
+        (`design.checkpoint.SweepCheckpoints`): an alpha whose optimisation was saved is
+        analysed from its saved result instead of being optimised again; each new one is
+        saved as it ends.
+    resumed : callable, optional
+        ``resumed(k_alpha, alpha)`` for each alpha taken from a checkpoint.
     """
     if problem.n_resp != 2:
         raise ValueError("a sweep needs a target with two responses")
     designs = []
     alphas = np.asarray(alphas, float)
     for k, a in enumerate(alphas):
+        weights = (a, 1.0 - a)
+        saved = None if checkpoints is None else checkpoints.load(k, a)
+        if saved is not None:
+            designs.append(analyse(problem, saved.x, weights=weights, optimisation=saved))
+            if resumed is not None:
+                resumed(k, a)
+            continue
         s = replace(settings, seed=settings.seed + k,
                     log_dir=None if log_dir is None else log_dir / f"alpha_{k:02d}")
         cb = None if progress is None else (lambda g, z, sg, k=k, a=a: progress(k, a, g, z, sg))
-        designs.append(solve(problem, s, weights=(a, 1.0 - a), progress=cb))
+        designs.append(solve(problem, s, weights=weights, progress=cb))
+        if checkpoints is not None:
+            checkpoints.save(k, a, designs[-1].optimisation)
     Z1 = np.array([d.evaluation.Z_resp[0, 0] for d in designs])
     Z2 = np.array([d.evaluation.Z_resp[0, 1] for d in designs])
     feasible = np.array([bool(d.evaluation.feasible[0]) for d in designs])

@@ -153,6 +153,74 @@ def test_multi_objective_sweep_small(tmp_path, library):
     assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
 
 
+def test_interrupted_sweep_resumes_to_the_same_designs(tmp_path, library, monkeypatch, capsys):
+    """Killed after two of four alphas, a sweep run again takes those two from their
+    checkpoints and gives the uninterrupted sweep's design.json (times aside)."""
+    import design.multi
+    from design.__main__ import main
+
+    target = tmp_path / "two.toml"
+    target.write_text('name = "two"\nthickness_mm = [4.0, 3.0]\nalpha = [0.0, 0.3, 0.7, 1.0]\n'
+                      'population = 8\nmax_generations = 4\nmode = "physical"\n'
+                      '[[responses]]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.14]\n'
+                      '[[responses]]\nK_max = [0.3, 0.5]\nT_max = [0.1, 0.2]\n')
+    args = ["run", str(target), "--library", str(library), "--quiet", "--out"]
+    assert main(args + [str(tmp_path / "whole")]) in (0, 1)
+
+    plain_solve, calls = design.multi.solve, []
+
+    def dying_solve(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return plain_solve(*a, **k)
+    monkeypatch.setattr(design.multi, "solve", dying_solve)
+    out = tmp_path / "cut"
+    assert main(args + [str(out)]) == 130
+    assert sorted(p.name for p in (out / ".sweep").iterdir()) == ["alpha_00.npz", "alpha_01.npz"]
+    assert not (out / "design.json").exists()
+    monkeypatch.setattr(design.multi, "solve", plain_solve)
+    capsys.readouterr()
+    assert main(args + [str(out)]) in (0, 1)
+    assert capsys.readouterr().err.count("resumed from") == 2
+    assert not (out / ".sweep").exists()  # written: nothing left to resume
+
+    def strip(rec):  # wall and CPU times differ between runs; everything else may not
+        if isinstance(rec, dict):
+            return {k: strip(v) for k, v in rec.items() if "wall" not in k and "cpu" not in k
+                    and k not in ("created", "command")}
+        return [strip(v) for v in rec] if isinstance(rec, list) else rec
+    whole = json.loads((tmp_path / "whole" / "design.json").read_text())
+    resumed = json.loads((out / "design.json").read_text())
+    assert strip(resumed) == strip(whole)
+
+
+def test_sweep_checkpoints_are_keyed(tmp_path, interp):
+    from dataclasses import replace
+
+    from design.checkpoint import SweepCheckpoints, sweep_key
+    from design.optimiser import minimise
+
+    problem = build_problem(_two_actuators(), interp)
+    settings = OptimiserSettings(seed=2, population=6, max_generations=2, restarts=0)
+    result = minimise(lambda U: evaluate(problem, U).Z, problem.space.n_var, settings)
+    key = sweep_key(problem, settings, "abc")
+    assert key != sweep_key(problem, replace(settings, seed=3), "abc")
+    assert key != sweep_key(problem, settings, "abd")
+    assert key == sweep_key(problem, replace(settings, log_dir=tmp_path), "abc")  # logs do not count
+    store = SweepCheckpoints(tmp_path / ".sweep", key)
+    store.save(0, 0.5, result)
+    back = store.load(0, 0.5)
+    assert np.array_equal(back.x, result.x) and back.Z == result.Z
+    assert np.array_equal(back.history.best_Z, result.history.best_Z)
+    assert store.load(0, 0.4) is None and store.load(1, 0.5) is None
+    assert SweepCheckpoints(tmp_path / ".sweep", "other").load(0, 0.5) is None
+    (tmp_path / ".sweep" / "alpha_00.npz").write_bytes(b"truncated")
+    assert store.load(0, 0.5) is None  # unreadable: recomputed, not trusted
+    store.clear()
+    assert not (tmp_path / ".sweep").exists()
+
+
 def test_design_grid_resolves_peaks_to_1e3(recovery):
     # Candidates around a design: the loop's grid (with the peak refinement) against a
     # uniform 40001-point reference of the same integration.

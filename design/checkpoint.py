@@ -1,0 +1,102 @@
+"""Checkpoints of a multi-objective sweep: each alpha's optimisation, saved as it ends,
+so that an interrupted ``design run`` of a two-target problem resumes where it stopped.
+
+A checkpoint holds one alpha's `OptimisationResult` (the best point and the whole
+history), under a key of everything that decides it: the target, the optimiser settings
+(seed and budget included), the alpha and its index, and the library's checksum. Each
+alpha's run has its own seed (`design.multi.sweep`), and the analysis of its best point
+is deterministic, so a resumed sweep gives the uninterrupted one's designs. Files are
+written atomically; one whose key differs (another target, setting or library) is
+ignored and recomputed, never trusted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import numpy as np
+
+from actuator_fe.atomic import atomic_output
+from design.optimiser import History, OptimisationResult
+
+#: The folder of a run's checkpoints, inside its results folder.
+FOLDER = ".sweep"
+_SCALARS = ("Z", "generations", "evaluations", "converged_generation", "converged_wall_s",
+            "converged_cpu_s", "stop_reason", "wall_s", "cpu_s", "seed", "recent_gain", "still_improving")
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.generic,)):
+        return value.item()
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "__dataclass_fields__"):  # a ResponseTarget
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    return value
+
+
+def sweep_key(problem, settings, library_sha256: str) -> str:
+    """SHA-256 of what decides a sweep's optimisations (not where its logs go)."""
+    target = {f.name: _plain(getattr(problem.target, f.name)) for f in fields(problem.target)
+              if f.name not in ("source", "description")}
+    opt = {k: _plain(v) for k, v in asdict(settings).items() if k != "log_dir"}
+    text = json.dumps({"target": target, "optimiser": opt, "library_sha256": library_sha256}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+class SweepCheckpoints:
+    """Load and save the alphas' results of one sweep in ``folder`` under ``key``."""
+
+    def __init__(self, folder, key: str):
+        self.folder = Path(folder)
+        self.key = key
+
+    def _path(self, k: int) -> Path:
+        return self.folder / f"alpha_{k:02d}.npz"
+
+    def _meta(self, k: int, alpha: float) -> str:
+        return json.dumps({"key": self.key, "k": int(k), "alpha": float(alpha)}, sort_keys=True)
+
+    def save(self, k: int, alpha: float, result: OptimisationResult) -> Path:
+        path = self._path(k)
+        arrays = {f"history_{f.name}": np.asarray(getattr(result.history, f.name)) for f in fields(History)}
+        scalars = json.dumps({name: _plain(getattr(result, name)) for name in _SCALARS})
+        with atomic_output(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, meta=np.array(self._meta(k, alpha)), scalars=np.array(scalars),
+                         x=np.asarray(result.x), **arrays)
+        return path
+
+    def load(self, k: int, alpha: float) -> OptimisationResult | None:
+        """The saved result of alpha number ``k``, or None when there is none for this key
+        (missing, another sweep's, or unreadable)."""
+        path = self._path(k)
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data["meta"]) != self._meta(k, alpha):
+                    return None
+                history = History(**{f.name: data[f"history_{f.name}"] for f in fields(History)})
+                scalars = json.loads(str(data["scalars"]))
+                return OptimisationResult(x=data["x"], history=history, **scalars)
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+            return None
+
+    def clear(self) -> None:
+        """Remove the checkpoints (once the sweep's results are written)."""
+        if self.folder.is_dir():
+            for p in self.folder.glob("alpha_*.npz"):
+                p.unlink()
+            if not any(self.folder.iterdir()):
+                self.folder.rmdir()
