@@ -13,16 +13,19 @@ from pathlib import Path
 
 
 @contextmanager
-def atomic_output(path, *, mode: int = 0o644) -> Iterator[Path]:
+def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success it replaces ``path``.
 
     Parameters
     ----------
     path : path-like
         Destination; its folder is created if missing.
-    mode : int
-        Permissions of the result (``mkstemp`` would leave it private).
+    mode : int, optional
+        Permissions of the result; by default those of a new file under the process's
+        umask, as ``open`` would give (``mkstemp`` would leave it private).
     """
+    if mode is None:
+        mode = 0o666 & ~_umask()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -37,6 +40,13 @@ def atomic_output(path, *, mode: int = 0o644) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_bytes_atomic(path, data: bytes) -> Path:

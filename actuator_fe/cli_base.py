@@ -26,9 +26,9 @@ def writable_folder(folder, what: str = "--out"):
     import os
     from pathlib import Path
 
-    folder = Path(folder)
-    if str(folder).strip() == "":
+    if isinstance(folder, str) and not folder.strip():  # Path("") would be the current folder
         raise UsageError(f"{what} must not be empty")
+    folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{what} {folder} exists and is not a folder")
     try:

@@ -41,7 +41,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mesh", default="library",
                         help=f"mesh preset ({', '.join(PRESETS)}) or a .msh file with its .json sidecar "
                              "(default: library)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder (created if missing)")
+    parser.add_argument("--out", required=True, help="output folder (created if missing)")
     half = parser.add_mutually_exclusive_group()
     half.add_argument("--half", dest="half", action="store_true", default=True,
                       help="half model y >= 0 with a symmetry plane (default)")
@@ -73,7 +73,7 @@ def _check_args(args) -> dict:
         raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
     if args.threads < 0:
         raise UsageError(f"--threads must be >= 0 (got {args.threads})")
-    writable_folder(args.out, "--out")
+    args.out = writable_folder(args.out, "--out")
     return overrides
 
 

@@ -164,15 +164,16 @@ def run(args) -> int:
 
 
 #: What the sensitivity command adds to a run folder (removed with the run's own files).
-SENSITIVITY_OUTPUTS = ("sensitivity*.json", "sensitivity*.png")
+SENSITIVITY_OUTPUTS = tuple(f"{stem}.{ext}" for stem in ("sensitivity", "sensitivity-1", "sensitivity-2")
+                            for ext in ("json", "png"))
 
 
 def prepare_out(out: Path) -> None:
     """Create the run folder ``out`` (UsageError naming ``--out`` when it cannot be) and
     remove what an earlier design run left there: the files its design.json lists, that
-    design.json, the sensitivity maps of it and its pycma logs. Nothing is removed from a
-    folder without a design run's design.json, so a folder never mixes two runs' files
-    and no other file is touched."""
+    design.json, its sensitivity maps (by their exact names) and its pycma logs. Nothing
+    is removed from a folder without a design run's design.json, so a folder never mixes
+    two runs' files and no other file is touched."""
     import json
     import shutil
 
@@ -180,15 +181,22 @@ def prepare_out(out: Path) -> None:
     try:
         old = json.loads((out / "design.json").read_text())
         listed = [v for v in old["files"].values() if isinstance(v, str)]
+        if "optimiser" not in old and "multi_objective" not in old:
+            return  # a design.json, but not one a design run wrote
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return  # not a design run's folder, or one we cannot read: leave it alone
-    names = {Path(v).name for v in listed if Path(v).name == v} | {"design.json"}
-    victims = [out / n for n in names] + [f for g in SENSITIVITY_OUTPUTS for f in out.glob(g)]
-    for f in victims:
-        if f.is_file():
-            f.unlink()
-    if (out / "cma").is_dir():
-        shutil.rmtree(out / "cma")
+    names = {Path(v).name for v in listed if Path(v).name == v} | {"design.json", *SENSITIVITY_OUTPUTS}
+    try:
+        for f in (out / n for n in names):
+            if f.is_file() or f.is_symlink():
+                f.unlink()
+        cma = out / "cma"
+        if cma.is_symlink():
+            cma.unlink()
+        elif cma.is_dir():
+            shutil.rmtree(cma)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc})") from None
 
 
 def _print_summary(rec, out):

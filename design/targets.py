@@ -58,6 +58,8 @@ import numpy as np
 
 from design.scaling import (LENGTH_BOUNDS_CM, MAP_KINDS, P_INPUT_BOUNDS, T_INPUT_BOUNDS,
                             THICKNESS_BOUNDS_MM, XI_BOUNDS, ScalingError, VariableMap)
+from actuator_fe.constants import G_PA
+from network.system import MAX_PRESSURE_KPA, MAX_RADIUS_MM
 from network.tube_laws import PHYSICAL_LAWS
 
 #: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
@@ -259,8 +261,8 @@ class Target:
         r = np.atleast_1d(np.asarray(self.tube_radius_mm, dtype=float))
         if r.size == 1:
             r = np.full(n, r[0])
-        if r.shape != (n,) or not np.all(np.isfinite(r)) or np.any(r <= 0):
-            raise TargetError(f"tube_radius_mm must be one positive value or {n} (one per tube), "
+        if r.shape != (n,) or not np.all(np.isfinite(r)) or np.any(r <= 0) or np.any(r > MAX_RADIUS_MM):
+            raise TargetError(f"tube_radius_mm must be one value in (0, {MAX_RADIUS_MM:g}] or {n} (one per tube), "
                               f"got {np.asarray(self.tube_radius_mm).tolist()}")
         object.__setattr__(self, "tube_radius_mm", r)
         object.__setattr__(self, "topology", _checked_topology(self.topology, n))
@@ -281,8 +283,10 @@ class Target:
             if key in _BOUND_LIMITS and not (_BOUND_LIMITS[key][0] <= lo and hi <= _BOUND_LIMITS[key][1]):
                 raise TargetError(f"bounds.{key} must lie within {list(_BOUND_LIMITS[key])}, got {[lo, hi]}")
             b[key] = (lo, hi)
-        if b["P_input"][0] < 0 or b["T_input"][0] < 0 or b["T_input"][1] > 1:
-            raise TargetError("bounds: P_input must be >= 0 and T_input within [0, 1]")
+        p_max = MAX_PRESSURE_KPA * 1e3 / G_PA
+        if b["P_input"][0] < 0 or b["P_input"][1] > p_max or b["T_input"][0] < 0 or b["T_input"][1] > 1:
+            raise TargetError(f"bounds: P_input must lie within [0, {p_max:.6g}] (p / G; {MAX_PRESSURE_KPA:g} kPa, "
+                              "what a system file accepts) and T_input within [0, 1]")
         object.__setattr__(self, "bounds", b)
         if self.thickness_mm is not None:
             lo, hi = b["thickness_mm"]

@@ -221,17 +221,18 @@ def solve_reference(curves, topology: Topology, *, conductance=None, tube_length
         y_end = sol.y[:, -1] if sol.t.size else y
         P_in[idx] = level
         left = None  # (T, state) where an actuator left the library's range
-        if sol.status == 1:  # the run-away event
-            left = float(sol.t_events[0][0]), sol.y_events[0][0][:n_act]
-        elif sol.status != 0:
+        if sol.status not in (0, 1):
             ok, message = False, f"solve_ivp ({method}) failed at T = {sol.t[-1]:.6g}: {sol.message}"
             break
+        inside = np.all(laws.in_range(Y[idx][:, :n_act]), axis=1)
+        if not inside.all():  # the first output sample outside the range
+            left = T[idx][np.argmin(inside)], Y[idx][np.argmin(inside), :n_act]
+        elif sol.status == 1:  # the run-away event, between output samples
+            left = float(sol.t_events[0][0]), sol.y_events[0][0][:n_act]
+        elif not np.all(laws.in_range(y_end[:n_act])):
+            left = b, y_end[:n_act]
         else:
             y = y_end
-            inside = np.all(laws.in_range(Y[mask][:, :n_act]), axis=1)
-            if not (inside.all() and np.all(laws.in_range(y[:n_act]))):
-                left = ((T[mask][np.argmin(inside)], Y[mask][np.argmin(inside), :n_act])
-                        if not inside.all() else (b, y[:n_act]))
         if left is not None:
             t_bad, state = left
             j = int(np.argmin(np.minimum(laws.hi - state, state - laws.lo)))  # the one furthest out

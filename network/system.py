@@ -311,9 +311,12 @@ def _schedule(table: dict, t_max_s: float) -> PulseSchedule:
                 pressures.append(_pressure(pulse, where))
             order = np.argsort(starts, kind="stable")
             for i, j in zip(order[:-1], order[1:]):  # the same check as PulseSchedule's, in seconds
-                if starts[j] < starts[i] + durations[i]:
+                end = starts[i] + durations[i]
+                if abs(starts[j] - end) <= 1e-12 * max(1.0, abs(end)):
+                    starts[j] = end  # touching pulses (0.1 s + 0.9 s, then 1.0 s): equal up to rounding
+                elif starts[j] < end:
                     raise SystemFileError(f"[[input.pulse]] {j + 1} starts at {starts[j] * t_max_s:g} s, before "
-                                          f"pulse {i + 1} ends at {(starts[i] + durations[i]) * t_max_s:g} s.")
+                                          f"pulse {i + 1} ends at {end * t_max_s:g} s.")
             return PulseSchedule.pulses(starts, durations, pressures)
         pressure = _pressure(table, "[input]")
         duration = _number(table, "duration_s", "[input]") / t_max_s

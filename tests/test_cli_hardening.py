@@ -44,6 +44,8 @@ def _target(tmp_path, text, name="small"):
     ("[bounds]\nlength_cm = [1e-300, 1e300]\n", r"bounds.length_cm must lie within"),
     ("population = 100000\n", "population must be at most"),
     ("description = 5\n", "description must be a string"),
+    ("tube_radius_mm = 12.0\n", r"tube_radius_mm must be one value in \(0, 10\]"),
+    ("[bounds]\nP_input = [6000, 6001]\n", "P_input must lie within"),
 ])
 def test_bad_target_values(tmp_path, capsys, library, extra, needle):
     text = (extra + SMALL) if not extra.startswith("[") else SMALL + extra
@@ -179,12 +181,28 @@ def test_xi_tubes_without_radius_and_bad_threshold(tmp_path, capsys, library):
         _one_line_error(capsys, "--threshold")
 
 
-def test_out_is_checked_before_simulating(tmp_path, capsys, library):
+def test_out_is_checked_before_simulating(tmp_path, capsys, library, monkeypatch):
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
     path = _system(tmp_path, library, FIG3C)
     assert network_main(["simulate", str(path), "--out", str(blocker)]) == 2
     _one_line_error(capsys, "--out .* exists and is not a folder")
+    monkeypatch.chdir(tmp_path)
+    assert network_main(["simulate", str(path), "--out", ""]) == 2
+    _one_line_error(capsys, "--out must not be empty")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "s.toml"]
+
+
+def test_outputs_follow_the_umask(tmp_path, library):
+    import os
+    path = _system(tmp_path, library, FIG3C)
+    old = os.umask(0o077)
+    try:
+        assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) in (0, 1)
+    finally:
+        os.umask(old)
+    for name in ("response.json", "timeseries.csv", "response.png"):
+        assert (tmp_path / "o" / name).stat().st_mode & 0o777 == 0o600
 
 
 def test_leaving_the_range_names_the_actuator_and_the_time(tmp_path, capsys, library):
@@ -223,3 +241,49 @@ def test_malformed_libraries_are_one_line(tmp_path, capsys, library, edit, needl
     path = _system(tmp_path, bad, FIG3C)
     assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 2
     _one_line_error(capsys, needle)
+
+
+def test_touching_pulses_are_accepted(tmp_path, library):
+    """0.1 s + 0.9 s ends at 1.0 s only up to rounding in T = t / 25 s."""
+    text = FIG3C.replace("[input]\npressure_kPa = 60.0\nduration_s = 2.5\n",
+                         "[[input.pulse]]\nstart_s = 0.1\nduration_s = 0.9\npressure_kPa = 60.0\n"
+                         "[[input.pulse]]\nstart_s = 1.0\nduration_s = 1.0\npressure_kPa = 30.0\n")
+    path = _system(tmp_path, library, text)
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o"), "--method", "fast"]) == 0
+
+
+def test_leaving_the_range_blanks_every_later_sample(tmp_path, capsys, library):
+    """Past dV_max nothing is reported: the stop is the first output sample outside the
+    range, and every finite sample lies inside it (with the run-away event as before)."""
+    text = FIG3C.replace("pressure_kPa = 60.0", "pressure_kPa = 100.0").replace("duration_s = 2.5",
+                                                                                "duration_s = 20")
+    path = _system(tmp_path, library, text)
+    out = tmp_path / "o"
+    assert network_main(["simulate", str(path), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    t_stop = float(re.search(r"at T <= (\S+) ", err).group(1))
+    rows = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    finite = np.isfinite(rows["dV_a1"]) & np.isfinite(rows["dV_a2"])
+    dv_max = read_library(library).interpolator().curves(np.array([4e-3, 4e-3])).dV_max
+    assert np.all(rows["dV_a1"][finite] <= dv_max[0]) and np.all(rows["dV_a2"][finite] <= dv_max[1])
+    assert rows["T"][~finite][0] == pytest.approx(t_stop, abs=1e-9) and np.all(~finite[rows["T"] >= t_stop])
+
+
+def test_prepare_out_keeps_what_a_run_did_not_write(tmp_path):
+    from design.cli_run import prepare_out
+
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "design.json").write_text(json.dumps({"optimiser": {}, "files": {"system": "system.toml",
+                                                                            "evil": "../outside.txt"}}))
+    for name in ("system.toml", "sensitivity.png", "sensitivity-mine.png", "notes.txt"):
+        (out / name).write_text("x")
+    (tmp_path / "outside.txt").write_text("x")
+    (tmp_path / "elsewhere").mkdir()
+    (out / "cma").symlink_to(tmp_path / "elsewhere")
+    prepare_out(out)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "sensitivity-mine.png"]
+    assert (tmp_path / "outside.txt").is_file() and (tmp_path / "elsewhere").is_dir()
+    (out / "design.json").write_text(json.dumps({"files": {"n": "notes.txt"}}))  # not a run's record
+    prepare_out(out)
+    assert (out / "notes.txt").is_file() and (out / "design.json").is_file()
