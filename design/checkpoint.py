@@ -1,5 +1,6 @@
-"""Checkpoints of a multi-objective sweep: each alpha's optimisation, saved as it ends,
-so that an interrupted ``design run`` of a two-target problem resumes where it stopped.
+"""Checkpoints of design runs, so that an interrupted ``design run`` resumes where it
+stopped: `EvaluationLog` replays the objective values of a CMA-ES run's generations, and
+`SweepCheckpoints` keeps each finished alpha of a multi-objective sweep.
 
 A checkpoint holds one alpha's `OptimisationResult` (the best point and the whole
 history), under a key of everything that decides it: the target, the optimiser settings
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 import zipfile
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -24,7 +26,7 @@ from actuator_fe.atomic import atomic_output
 from design.optimiser import History, OptimisationResult
 
 #: The folder of a run's checkpoints, inside its results folder.
-FOLDER = ".sweep"
+FOLDER = ".resume"
 _SCALARS = ("Z", "generations", "evaluations", "converged_generation", "converged_wall_s",
             "converged_cpu_s", "stop_reason", "wall_s", "cpu_s", "seed", "recent_gain", "still_improving")
 
@@ -45,8 +47,8 @@ def _plain(value):
     return value
 
 
-def sweep_key(problem, settings, library_sha256: str) -> str:
-    """SHA-256 of what decides a sweep's optimisations (not where its logs go)."""
+def run_key(problem, settings, library_sha256: str) -> str:
+    """SHA-256 of what decides a run's (or a sweep's) optimisations, not where its logs go."""
     target = {f.name: _plain(getattr(problem.target, f.name)) for f in fields(problem.target)
               if f.name not in ("source", "description")}
     opt = {k: _plain(v) for k, v in asdict(settings).items() if k != "log_dir"}
@@ -93,6 +95,11 @@ class SweepCheckpoints:
         except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
             return None
 
+    def evaluation_log(self, k: int, alpha: float) -> "EvaluationLog":
+        """The replay log of alpha number ``k``'s CMA-ES run (while it is unfinished)."""
+        key = hashlib.sha256(self._meta(k, alpha).encode()).hexdigest()
+        return EvaluationLog(self.folder / f"alpha_{k:02d}.evaluations.npz", key)
+
     def clear(self) -> None:
         """Remove the checkpoints (once the sweep's results are written)."""
         if self.folder.is_dir():
@@ -100,3 +107,80 @@ class SweepCheckpoints:
                 p.unlink()
             if not any(self.folder.iterdir()):
                 self.folder.rmdir()
+
+
+class EvaluationLog:
+    """The objective values of one CMA-ES run, saved as the run goes, so that the run,
+    interrupted and started again, replays them instead of simulating again.
+
+    The optimiser is deterministic given its seed and the values it is told, so feeding
+    it the saved values of its first generations brings it to the state it was in when
+    it stopped; from there it evaluates for real. Each generation is checked against the
+    saved one (a digest of its candidates): from the first one that differs, nothing
+    saved is used. The file (``path``, under ``key``) is written atomically at most
+    every ``save_every_s`` seconds and when the run stops (`flush`).
+    """
+
+    def __init__(self, path, key: str, *, save_every_s: float = 5.0):
+        self.path = Path(path)
+        self.key = key
+        self.save_every_s = save_every_s
+        self.digests, self.values = self._read()
+        self.replayed = 0
+        self._calls = 0
+        self._saved = len(self.values)
+        self._last_save = time.monotonic()
+
+    def _read(self):
+        if not self.path.is_file():
+            return [], []
+        try:
+            with np.load(self.path, allow_pickle=False) as data:
+                if str(data["key"]) != self.key:
+                    return [], []
+                return [str(d) for d in data["digests"]], [np.array(v) for v in data["values"]]
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+            return [], []
+
+    @staticmethod
+    def _digest(U) -> str:
+        return hashlib.sha256(np.ascontiguousarray(U, dtype=float).tobytes()).hexdigest()
+
+    @property
+    def saved_generations(self) -> int:
+        return len(self.values)
+
+    def wrap(self, fun):
+        """``fun`` (candidates -> Z) with the saved values replayed first."""
+        def logged(U):
+            k, d = self._calls, self._digest(U)
+            self._calls += 1
+            if k < len(self.values) and self.digests[k] == d:
+                self.replayed += 1
+                return self.values[k].copy()
+            del self.digests[k:], self.values[k:]  # another path from here: forget the rest
+            self._saved = min(self._saved, k)
+            Z = np.asarray(fun(U), dtype=float)
+            self.digests.append(d)
+            self.values.append(Z.copy())
+            if time.monotonic() - self._last_save >= self.save_every_s:
+                self.flush()
+            return Z
+        return logged
+
+    def flush(self) -> None:
+        """Write what is new since the last write."""
+        if len(self.values) == self._saved:
+            return
+        with atomic_output(self.path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, key=np.array(self.key), digests=np.array(self.digests),
+                         values=np.array(self.values))
+        self._saved = len(self.values)
+        self._last_save = time.monotonic()
+
+    def clear(self) -> None:
+        """Remove the file (once the run's results are written)."""
+        self.path.unlink(missing_ok=True)
+        if self.path.parent.is_dir() and not any(self.path.parent.iterdir()):
+            self.path.parent.rmdir()

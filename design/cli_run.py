@@ -150,11 +150,22 @@ def run(args) -> int:
     settings = settings_for(problem, log_dir=out / "cma")
     if target.multi:
         return _run_multi(problem, settings, out, library_path, library_sha, args, t0)
+    from design.checkpoint import FOLDER, EvaluationLog, run_key
     from design.solve import solve
 
-    design = solve(problem, settings, progress=_progress(args.quiet))
+    # the objective values are saved as the run goes: run again after an interruption,
+    # the run replays them up to where it stopped (the same design), then goes on
+    log = EvaluationLog(out / FOLDER / "run.npz", run_key(problem, settings, library_sha))
+    if log.saved_generations:
+        print(f"resuming: replaying {log.saved_generations} generations saved in {log.path}", file=sys.stderr)
+    try:
+        design = solve(problem, settings, progress=_progress(args.quiet), objective_wrapper=log.wrap)
+    except BaseException:
+        log.flush()
+        raise
     rec = write_outputs(design, out, library_path, library_sha,
                         extra={"total_wall_time_s": time.perf_counter() - t0})
+    log.clear()  # written: nothing left to resume
     _print_summary(rec, out)
     if not rec["feasible"]:
         print(f"no feasible design found: the best candidate {rec['message'] or 'is penalised'} "
@@ -235,10 +246,10 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
             print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
                   file=sys.stderr, flush=True)
 
-    from design.checkpoint import FOLDER, SweepCheckpoints, sweep_key
+    from design.checkpoint import FOLDER, SweepCheckpoints, run_key
 
     # each alpha is saved as it ends: an interrupted sweep, run again, resumes there
-    checkpoints = SweepCheckpoints(out / FOLDER, sweep_key(problem, settings, library_sha))
+    checkpoints = SweepCheckpoints(out / FOLDER, run_key(problem, settings, library_sha))
 
     def resumed(k, a):
         print(f"alpha {a:.2f}: resumed from {checkpoints.folder / f'alpha_{k:02d}.npz'}", file=sys.stderr)

@@ -67,7 +67,8 @@ def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=Non
     checkpoints : object with ``load(k, alpha)`` and ``save(k, alpha, result)``, optional
         (`design.checkpoint.SweepCheckpoints`): an alpha whose optimisation was saved is
         analysed from its saved result instead of being optimised again; each new one is
-        saved as it ends.
+        saved as it ends, and the generations of an unfinished one are replayed from its
+        `evaluation_log`.
     resumed : callable, optional
         ``resumed(k_alpha, alpha)`` for each alpha taken from a checkpoint.
     """
@@ -86,9 +87,17 @@ def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=Non
         s = replace(settings, seed=settings.seed + k,
                     log_dir=None if log_dir is None else log_dir / f"alpha_{k:02d}")
         cb = None if progress is None else (lambda g, z, sg, k=k, a=a: progress(k, a, g, z, sg))
-        designs.append(solve(problem, s, weights=weights, progress=cb))
+        log = None if checkpoints is None else checkpoints.evaluation_log(k, a)
+        try:
+            designs.append(solve(problem, s, weights=weights, progress=cb,
+                                 objective_wrapper=None if log is None else log.wrap))
+        except BaseException:  # interrupted: keep this alpha's generations for the next run
+            if log is not None:
+                log.flush()
+            raise
         if checkpoints is not None:
             checkpoints.save(k, a, designs[-1].optimisation)
+            log.clear()
     Z1 = np.array([d.evaluation.Z_resp[0, 0] for d in designs])
     Z2 = np.array([d.evaluation.Z_resp[0, 1] for d in designs])
     feasible = np.array([bool(d.evaluation.feasible[0]) for d in designs])

@@ -89,7 +89,8 @@ def settings_for(problem: Problem, *, log_dir=None) -> OptimiserSettings:
                              diagonal_generations=t.diagonal_phase, log_dir=log_dir)
 
 
-def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progress=None) -> Design:
+def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progress=None,
+          objective_wrapper=None) -> Design:
     """Minimise Z for the problem and analyse the best point.
 
     Parameters
@@ -98,9 +99,15 @@ def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progre
         Scalarisation over responses (multi-objective: (alpha, 1 - alpha)).
     progress : callable, optional
         ``progress(generation, best_Z, sigma)`` after each generation.
+    objective_wrapper : callable, optional
+        ``objective_wrapper(fun) -> fun`` around the batch objective (candidates -> Z):
+        `design.checkpoint.EvaluationLog.wrap` replays an interrupted run's values.
     """
     def fun(U):
         return evaluate(problem, U, weights=weights).Z
+
+    if objective_wrapper is not None:
+        fun = objective_wrapper(fun)
 
     result = minimise(fun, problem.space.n_var, settings, progress=progress)
     return analyse(problem, result.x, weights=weights, optimisation=result)

@@ -153,10 +153,17 @@ def test_multi_objective_sweep_small(tmp_path, library):
     assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
 
 
+def _without_times(rec):
+    """A design record without what differs between two runs of the same design."""
+    if isinstance(rec, dict):
+        return {k: _without_times(v) for k, v in rec.items() if "wall" not in k and "cpu" not in k}
+    return [_without_times(v) for v in rec] if isinstance(rec, list) else rec
+
+
 def test_interrupted_sweep_resumes_to_the_same_designs(tmp_path, library, monkeypatch, capsys):
-    """Killed after two of four alphas, a sweep run again takes those two from their
-    checkpoints and gives the uninterrupted sweep's design.json (times aside)."""
-    import design.multi
+    """Killed in the third of four alphas, a sweep run again takes the first two from
+    their checkpoints, replays the third's saved generation and gives the uninterrupted
+    sweep's design.json (times aside)."""
     from design.__main__ import main
 
     target = tmp_path / "two.toml"
@@ -167,58 +174,96 @@ def test_interrupted_sweep_resumes_to_the_same_designs(tmp_path, library, monkey
     args = ["run", str(target), "--library", str(library), "--quiet", "--out"]
     assert main(args + [str(tmp_path / "whole")]) in (0, 1)
 
-    plain_solve, calls = design.multi.solve, []
+    import design.solve
 
-    def dying_solve(*a, **k):
+    plain, calls = design.solve.evaluate, []
+
+    def dying(*a, **k):  # four generations per alpha: dies in alpha 3's second generation
         calls.append(1)
-        if len(calls) == 3:
+        if len(calls) == 10:
             raise KeyboardInterrupt
-        return plain_solve(*a, **k)
-    monkeypatch.setattr(design.multi, "solve", dying_solve)
+        return plain(*a, **k)
+    monkeypatch.setattr(design.solve, "evaluate", dying)
     out = tmp_path / "cut"
     assert main(args + [str(out)]) == 130
-    assert sorted(p.name for p in (out / ".sweep").iterdir()) == ["alpha_00.npz", "alpha_01.npz"]
+    saved = sorted(p.name for p in (out / ".resume").iterdir())
+    assert saved == ["alpha_00.npz", "alpha_01.npz", "alpha_02.evaluations.npz"]
     assert not (out / "design.json").exists()
-    monkeypatch.setattr(design.multi, "solve", plain_solve)
+    monkeypatch.setattr(design.solve, "evaluate", plain)
     capsys.readouterr()
     assert main(args + [str(out)]) in (0, 1)
     assert capsys.readouterr().err.count("resumed from") == 2
-    assert not (out / ".sweep").exists()  # written: nothing left to resume
+    assert not (out / ".resume").exists()  # written: nothing left to resume
 
-    def strip(rec):  # wall and CPU times differ between runs; everything else may not
-        if isinstance(rec, dict):
-            return {k: strip(v) for k, v in rec.items() if "wall" not in k and "cpu" not in k
-                    and k not in ("created", "command")}
-        return [strip(v) for v in rec] if isinstance(rec, list) else rec
     whole = json.loads((tmp_path / "whole" / "design.json").read_text())
     resumed = json.loads((out / "design.json").read_text())
-    assert strip(resumed) == strip(whole)
+    assert _without_times(resumed) == _without_times(whole)
+
+
+def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypatch, capsys):
+    """Interrupted in its fourth generation, a run started again replays the three saved
+    generations and ends with the uninterrupted run's design.json (times aside)."""
+    import design.solve
+    from design.__main__ import main
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.3]\n'
+                      'population = 8\nmax_generations = 7\nrestarts = 0\nmode = "physical"\n')
+    args = ["run", str(target), "--library", str(library), "--quiet", "--out"]
+    assert main(args + [str(tmp_path / "whole")]) in (0, 1)
+
+    plain, calls = design.solve.evaluate, []
+
+    def dying(*a, **k):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return plain(*a, **k)
+    monkeypatch.setattr(design.solve, "evaluate", dying)
+    out = tmp_path / "cut"
+    assert main(args + [str(out)]) == 130
+    assert (out / ".resume" / "run.npz").is_file() and not (out / "design.json").exists()
+    monkeypatch.setattr(design.solve, "evaluate", plain)
+    capsys.readouterr()
+    assert main(args + [str(out)]) in (0, 1)
+    assert "replaying 3 generations" in capsys.readouterr().err
+    assert not (out / ".resume").exists()
+    whole = json.loads((tmp_path / "whole" / "design.json").read_text())
+    assert _without_times(json.loads((out / "design.json").read_text())) == _without_times(whole)
+    # another seed is another run: its saved values are not replayed
+    monkeypatch.setattr(design.solve, "evaluate", dying)
+    calls.clear()
+    assert main(args + [str(out), "--seed", "5"]) == 130
+    monkeypatch.setattr(design.solve, "evaluate", plain)
+    capsys.readouterr()
+    assert main(args + [str(out)]) in (0, 1)
+    assert "replaying" not in capsys.readouterr().err
 
 
 def test_sweep_checkpoints_are_keyed(tmp_path, interp):
     from dataclasses import replace
 
-    from design.checkpoint import SweepCheckpoints, sweep_key
+    from design.checkpoint import SweepCheckpoints, run_key
     from design.optimiser import minimise
 
     problem = build_problem(_two_actuators(), interp)
     settings = OptimiserSettings(seed=2, population=6, max_generations=2, restarts=0)
     result = minimise(lambda U: evaluate(problem, U).Z, problem.space.n_var, settings)
-    key = sweep_key(problem, settings, "abc")
-    assert key != sweep_key(problem, replace(settings, seed=3), "abc")
-    assert key != sweep_key(problem, settings, "abd")
-    assert key == sweep_key(problem, replace(settings, log_dir=tmp_path), "abc")  # logs do not count
-    store = SweepCheckpoints(tmp_path / ".sweep", key)
+    key = run_key(problem, settings, "abc")
+    assert key != run_key(problem, replace(settings, seed=3), "abc")
+    assert key != run_key(problem, settings, "abd")
+    assert key == run_key(problem, replace(settings, log_dir=tmp_path), "abc")  # logs do not count
+    store = SweepCheckpoints(tmp_path / ".resume", key)
     store.save(0, 0.5, result)
     back = store.load(0, 0.5)
     assert np.array_equal(back.x, result.x) and back.Z == result.Z
     assert np.array_equal(back.history.best_Z, result.history.best_Z)
     assert store.load(0, 0.4) is None and store.load(1, 0.5) is None
-    assert SweepCheckpoints(tmp_path / ".sweep", "other").load(0, 0.5) is None
-    (tmp_path / ".sweep" / "alpha_00.npz").write_bytes(b"truncated")
+    assert SweepCheckpoints(tmp_path / ".resume", "other").load(0, 0.5) is None
+    (tmp_path / ".resume" / "alpha_00.npz").write_bytes(b"truncated")
     assert store.load(0, 0.5) is None  # unreadable: recomputed, not trusted
     store.clear()
-    assert not (tmp_path / ".sweep").exists()
+    assert not (tmp_path / ".resume").exists()
 
 
 def test_design_grid_resolves_peaks_to_1e3(recovery):
