@@ -163,8 +163,11 @@ def run(args) -> int:
     except BaseException:
         log.flush()
         raise
-    rec = write_outputs(design, out, library_path, library_sha,
-                        extra={"total_wall_time_s": time.perf_counter() - t0})
+    extra = {"total_wall_time_s": time.perf_counter() - t0}
+    if log.replayed:
+        extra["resumed"] = {"replayed_generations": log.replayed,
+                            "note": "resumed from a checkpoint: wall and CPU times are this run's only"}
+    rec = write_outputs(design, out, library_path, library_sha, extra=extra)
     log.clear()  # written: nothing left to resume
     _print_summary(rec, out)
     if not rec["feasible"]:

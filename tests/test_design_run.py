@@ -156,7 +156,8 @@ def test_multi_objective_sweep_small(tmp_path, library):
 def _without_times(rec):
     """A design record without what differs between two runs of the same design."""
     if isinstance(rec, dict):
-        return {k: _without_times(v) for k, v in rec.items() if "wall" not in k and "cpu" not in k}
+        return {k: _without_times(v) for k, v in rec.items()
+                if "wall" not in k and "cpu" not in k and k != "resumed"}
     return [_without_times(v) for v in rec] if isinstance(rec, list) else rec
 
 
@@ -228,6 +229,7 @@ def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypat
     assert main(args + [str(out)]) in (0, 1)
     assert "replaying 3 generations" in capsys.readouterr().err
     assert not (out / ".resume").exists()
+    assert json.loads((out / "design.json").read_text())["resumed"]["replayed_generations"] == 3
     whole = json.loads((tmp_path / "whole" / "design.json").read_text())
     assert _without_times(json.loads((out / "design.json").read_text())) == _without_times(whole)
     # another seed is another run: its saved values are not replayed
