@@ -153,6 +153,22 @@ def test_multi_objective_sweep_small(tmp_path, library):
     assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
 
 
+def _dies_at(monkeypatch, n):
+    """design.solve.evaluate patched to raise KeyboardInterrupt at its n-th call (a run
+    interrupted in its n-th generation); returns what puts the real one back."""
+    import design.solve
+
+    plain, calls = design.solve.evaluate, []
+
+    def dying(*a, **k):
+        calls.append(1)
+        if len(calls) == n:
+            raise KeyboardInterrupt
+        return plain(*a, **k)
+    monkeypatch.setattr(design.solve, "evaluate", dying)
+    return lambda: monkeypatch.setattr(design.solve, "evaluate", plain)
+
+
 def _without_times(rec):
     """A design record without what differs between two runs of the same design."""
     if isinstance(rec, dict):
@@ -175,22 +191,13 @@ def test_interrupted_sweep_resumes_to_the_same_designs(tmp_path, library, monkey
     args = ["run", str(target), "--library", str(library), "--quiet", "--out"]
     assert main(args + [str(tmp_path / "whole")]) in (0, 1)
 
-    import design.solve
-
-    plain, calls = design.solve.evaluate, []
-
-    def dying(*a, **k):  # four generations per alpha: dies in alpha 3's second generation
-        calls.append(1)
-        if len(calls) == 10:
-            raise KeyboardInterrupt
-        return plain(*a, **k)
-    monkeypatch.setattr(design.solve, "evaluate", dying)
+    restore = _dies_at(monkeypatch, 10)  # four generations per alpha: in alpha 3's second
     out = tmp_path / "cut"
     assert main(args + [str(out)]) == 130
     saved = sorted(p.name for p in (out / ".resume").iterdir())
     assert saved == ["alpha_00.npz", "alpha_01.npz", "alpha_02.evaluations.npz"]
     assert not (out / "design.json").exists()
-    monkeypatch.setattr(design.solve, "evaluate", plain)
+    restore()
     capsys.readouterr()
     assert main(args + [str(out)]) in (0, 1)
     assert capsys.readouterr().err.count("resumed from") == 2
@@ -204,7 +211,6 @@ def test_interrupted_sweep_resumes_to_the_same_designs(tmp_path, library, monkey
 def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypatch, capsys):
     """Interrupted in its fourth generation, a run started again replays the three saved
     generations and ends with the uninterrupted run's design.json (times aside)."""
-    import design.solve
     from design.__main__ import main
 
     target = tmp_path / "pair.toml"
@@ -213,18 +219,11 @@ def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypat
     args = ["run", str(target), "--library", str(library), "--quiet", "--out"]
     assert main(args + [str(tmp_path / "whole")]) in (0, 1)
 
-    plain, calls = design.solve.evaluate, []
-
-    def dying(*a, **k):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt
-        return plain(*a, **k)
-    monkeypatch.setattr(design.solve, "evaluate", dying)
+    restore = _dies_at(monkeypatch, 4)
     out = tmp_path / "cut"
     assert main(args + [str(out)]) == 130
     assert (out / ".resume" / "run.npz").is_file() and not (out / "design.json").exists()
-    monkeypatch.setattr(design.solve, "evaluate", plain)
+    restore()
     capsys.readouterr()
     assert main(args + [str(out)]) in (0, 1)
     assert "replaying 3 generations" in capsys.readouterr().err
@@ -233,10 +232,9 @@ def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypat
     whole = json.loads((tmp_path / "whole" / "design.json").read_text())
     assert _without_times(json.loads((out / "design.json").read_text())) == _without_times(whole)
     # another seed is another run: its saved values are not replayed
-    monkeypatch.setattr(design.solve, "evaluate", dying)
-    calls.clear()
+    restore = _dies_at(monkeypatch, 4)
     assert main(args + [str(out), "--seed", "5"]) == 130
-    monkeypatch.setattr(design.solve, "evaluate", plain)
+    restore()
     capsys.readouterr()
     assert main(args + [str(out)]) in (0, 1)
     assert "replaying" not in capsys.readouterr().err
