@@ -73,12 +73,18 @@ def fig3_results(library_path, systems_dir=None) -> dict[str, dict]:
     return out
 
 
+def _num(value, spec: str) -> str:
+    """A number of response.json, or "n/a" where it holds null (a value not computed)."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def fig3_table(results: dict[str, dict]) -> str:
     rows = ["| case | actuator | t [mm] | kappa_max [1/m] (K_max) | at t [s] | paper |", "|---|---|---|---|---|---|"]
     for name, res in results.items():
         for a in res["actuators"]:
-            rows.append(f"| {name} | {a['name']} | {a['thickness_mm']:.2f} | {a['kappa_max_per_m']:.1f} "
-                        f"({a['K_max']:.3f}) | {a['t_at_max_s']:.2f} | {FIG3_PAPER[name]} |")
+            rows.append(f"| {name} | {a['name']} | {_num(a['thickness_mm'], '.2f')} | "
+                        f"{_num(a['kappa_max_per_m'], '.1f')} ({_num(a['K_max'], '.3f')}) | "
+                        f"{_num(a['t_at_max_s'], '.2f')} | {FIG3_PAPER[name]} |")
         if res["rc"] != 0:
             rows.append(f"| {name} | (exit {res['rc']}) | | {res['message']} | | |")
     return "\n".join(rows)
