@@ -287,3 +287,12 @@ def test_prepare_out_keeps_what_a_run_did_not_write(tmp_path):
     (out / "design.json").write_text(json.dumps({"files": {"n": "notes.txt"}}))  # not a run's record
     prepare_out(out)
     assert (out / "notes.txt").is_file() and (out / "design.json").is_file()
+
+
+def test_fig3_table_reads_nulls():
+    """response.json writes null for values not computed (a run that stopped at once)."""
+    from actuator_fe.library_report import fig3_table
+
+    table = fig3_table({"fig3c": {"rc": 1, "message": "left the range", "actuators": [
+        {"name": "a1", "thickness_mm": 4.0, "kappa_max_per_m": None, "K_max": None, "t_at_max_s": None}]}})
+    assert "| fig3c | a1 | 4.00 | n/a (n/a) | n/a |" in table and "left the range" in table
