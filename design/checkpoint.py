@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import warnings
 import zipfile
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -27,6 +28,8 @@ from design.optimiser import History, OptimisationResult
 
 #: The folder of a run's checkpoints, inside its results folder.
 FOLDER = ".resume"
+#: Version of the checkpoint files (part of every key).
+FORMAT_VERSION = 1
 _SCALARS = ("Z", "generations", "evaluations", "converged_generation", "converged_wall_s",
             "converged_cpu_s", "stop_reason", "wall_s", "cpu_s", "seed", "recent_gain", "still_improving")
 
@@ -47,13 +50,49 @@ def _plain(value):
     return value
 
 
+def code_digest() -> str:
+    """SHA-256 of the sources that compute a design's objective values (the designer,
+    the network model and the library's interpolation): a checkpoint of other code is
+    not replayed."""
+    import actuator_fe
+    import design
+    import network
+
+    h = hashlib.sha256()
+    files = sorted(Path(design.__file__).parent.glob("*.py")) + sorted(Path(network.__file__).parent.glob("*.py"))
+    files += [Path(actuator_fe.__file__).parent / name for name in ("interpolation.py", "library.py", "constants.py")]
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def run_key(problem, settings, library_sha256: str) -> str:
-    """SHA-256 of what decides a run's (or a sweep's) optimisations, not where its logs go."""
+    """SHA-256 of what decides a run's (or a sweep's) optimisations, not where its logs go:
+    the target, the optimiser settings, the library, the code and the checkpoint format."""
     target = {f.name: _plain(getattr(problem.target, f.name)) for f in fields(problem.target)
               if f.name not in ("source", "description")}
     opt = {k: _plain(v) for k, v in asdict(settings).items() if k != "log_dir"}
-    text = json.dumps({"target": target, "optimiser": opt, "library_sha256": library_sha256}, sort_keys=True)
+    text = json.dumps({"format": FORMAT_VERSION, "target": target, "optimiser": opt,
+                       "library_sha256": library_sha256, "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def clear_folder(folder) -> None:
+    """Remove a run's checkpoint folder and everything in it, best effort (a folder that
+    cannot be removed is left, with a warning, and never fails a finished run)."""
+    import shutil
+
+    folder = Path(folder)
+    if not folder.exists() and not folder.is_symlink():
+        return
+    try:
+        if folder.is_symlink() or not folder.is_dir():
+            folder.unlink()
+        else:
+            shutil.rmtree(folder)
+    except OSError as exc:
+        warnings.warn(f"cannot remove the checkpoints in {folder} ({exc.strerror or exc})", stacklevel=2)
 
 
 class SweepCheckpoints:
@@ -69,14 +108,20 @@ class SweepCheckpoints:
     def _meta(self, k: int, alpha: float) -> str:
         return json.dumps({"key": self.key, "k": int(k), "alpha": float(alpha)}, sort_keys=True)
 
-    def save(self, k: int, alpha: float, result: OptimisationResult) -> Path:
+    def save(self, k: int, alpha: float, result: OptimisationResult) -> Path | None:
+        """Save alpha number ``k``'s result; best effort (None, with a warning, when the
+        file cannot be written: the sweep goes on without it)."""
         path = self._path(k)
         arrays = {f"history_{f.name}": np.asarray(getattr(result.history, f.name)) for f in fields(History)}
         scalars = json.dumps({name: _plain(getattr(result, name)) for name in _SCALARS})
-        with atomic_output(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, meta=np.array(self._meta(k, alpha)), scalars=np.array(scalars),
-                         x=np.asarray(result.x), **arrays)
+        try:
+            with atomic_output(path) as tmp:
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, meta=np.array(self._meta(k, alpha)), scalars=np.array(scalars),
+                             x=np.asarray(result.x), **arrays)
+        except OSError as exc:
+            warnings.warn(f"cannot write the checkpoint {path} ({exc.strerror or exc})", stacklevel=2)
+            return None
         return path
 
     def load(self, k: int, alpha: float) -> OptimisationResult | None:
@@ -101,12 +146,8 @@ class SweepCheckpoints:
         return EvaluationLog(self.folder / f"alpha_{k:02d}.evaluations.npz", key)
 
     def clear(self) -> None:
-        """Remove the checkpoints (once the sweep's results are written)."""
-        if self.folder.is_dir():
-            for p in self.folder.glob("alpha_*.npz"):
-                p.unlink()
-            if not any(self.folder.iterdir()):
-                self.folder.rmdir()
+        """Remove the checkpoints (once the sweep's results are written); best effort."""
+        clear_folder(self.folder)
 
 
 class EvaluationLog:
@@ -155,7 +196,8 @@ class EvaluationLog:
         def logged(U):
             k, d = self._calls, self._digest(U)
             self._calls += 1
-            if k < len(self.values) and self.digests[k] == d:
+            if (k < len(self.values) and self.digests[k] == d and self.values[k].shape == (len(U),)
+                    and np.all(np.isfinite(self.values[k]))):
                 self.replayed += 1
                 return self.values[k].copy()
             del self.digests[k:], self.values[k:]  # another path from here: forget the rest
@@ -163,24 +205,30 @@ class EvaluationLog:
             Z = np.asarray(fun(U), dtype=float)
             self.digests.append(d)
             self.values.append(Z.copy())
-            if time.monotonic() - self._last_save >= self.save_every_s:
+            if self.save_every_s is not None and time.monotonic() - self._last_save >= self.save_every_s:
                 self.flush()
             return Z
         return logged
 
     def flush(self) -> None:
-        """Write what is new since the last write."""
-        if len(self.values) == self._saved:
+        """Write what is new since the last write. Best effort: a checkpoint that cannot
+        be written (a full disk, a read-only folder) says so once and is given up,
+        never stopping the run."""
+        if len(self.values) == self._saved or self.save_every_s is None:
             return
-        with atomic_output(self.path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, key=np.array(self.key), digests=np.array(self.digests),
-                         values=np.array(self.values))
+        try:
+            with atomic_output(self.path) as tmp:
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, key=np.array(self.key), digests=np.array(self.digests),
+                             values=np.array(self.values))
+        except OSError as exc:
+            warnings.warn(f"cannot write the checkpoint {self.path} ({exc.strerror or exc}); "
+                          "this run goes on without one", stacklevel=2)
+            self.save_every_s = None
+            return
         self._saved = len(self.values)
         self._last_save = time.monotonic()
 
     def clear(self) -> None:
-        """Remove the file (once the run's results are written)."""
-        self.path.unlink(missing_ok=True)
-        if self.path.parent.is_dir() and not any(self.path.parent.iterdir()):
-            self.path.parent.rmdir()
+        """Remove the file (once its run's result is saved elsewhere); best effort."""
+        clear_folder(self.path)

@@ -10,6 +10,8 @@ design re-simulated with the minor-loss law), ``response.png`` and ``convergence
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 import time
 from pathlib import Path
@@ -150,7 +152,7 @@ def run(args) -> int:
     settings = settings_for(problem, log_dir=out / "cma")
     if target.multi:
         return _run_multi(problem, settings, out, library_path, library_sha, args, t0)
-    from design.checkpoint import FOLDER, EvaluationLog, run_key
+    from design.checkpoint import FOLDER, EvaluationLog, clear_folder, run_key
     from design.solve import solve
 
     # the objective values are saved as the run goes: run again after an interruption,
@@ -159,16 +161,17 @@ def run(args) -> int:
     if log.saved_generations:
         print(f"resuming: replaying {log.saved_generations} generations saved in {log.path}", file=sys.stderr)
     try:
-        design = solve(problem, settings, progress=_progress(args.quiet), objective_wrapper=log.wrap)
+        with _sigterm_as_interrupt():
+            design = solve(problem, settings, progress=_progress(args.quiet), objective_wrapper=log.wrap)
+            extra = {"total_wall_time_s": time.perf_counter() - t0}
+            if log.replayed:
+                extra["resumed"] = {"replayed_generations": log.replayed,
+                                    "note": "resumed from a checkpoint: wall and CPU times are this run's only"}
+            rec = write_outputs(design, out, library_path, library_sha, extra=extra)
     except BaseException:
-        log.flush()
+        log.flush()  # best effort: never hides why the run stopped
         raise
-    extra = {"total_wall_time_s": time.perf_counter() - t0}
-    if log.replayed:
-        extra["resumed"] = {"replayed_generations": log.replayed,
-                            "note": "resumed from a checkpoint: wall and CPU times are this run's only"}
-    rec = write_outputs(design, out, library_path, library_sha, extra=extra)
-    log.clear()  # written: nothing left to resume
+    clear_folder(out / FOLDER)  # written: nothing left to resume
     _print_summary(rec, out)
     if not rec["feasible"]:
         print(f"no feasible design found: the best candidate {rec['message'] or 'is penalised'} "
@@ -213,6 +216,23 @@ def prepare_out(out: Path) -> None:
         raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc})") from None
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``timeout``, a batch scheduler) stops a run as Ctrl-C does: its
+    checkpoint is saved, and the command exits with status 130."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave the signal alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _print_summary(rec, out):
     o = rec.get("optimiser", {})
     print(f"{rec['name']}: Z = {rec['Z']:.5f} after {o.get('generations')} generations "
@@ -249,7 +269,7 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
             print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
                   file=sys.stderr, flush=True)
 
-    from design.checkpoint import FOLDER, SweepCheckpoints, run_key
+    from design.checkpoint import FOLDER, SweepCheckpoints, clear_folder, run_key
 
     # each alpha is saved as it ends: an interrupted sweep, run again, resumes there
     checkpoints = SweepCheckpoints(out / FOLDER, run_key(problem, settings, library_sha))
@@ -257,8 +277,9 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
     def resumed(k, a):
         print(f"alpha {a:.2f}: resumed from {checkpoints.folder / f'alpha_{k:02d}.npz'}", file=sys.stderr)
 
-    sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
-               checkpoints=checkpoints, resumed=resumed)
+    with _sigterm_as_interrupt():
+        sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
+                   checkpoints=checkpoints, resumed=resumed)
     entries = []
     for k, d in enumerate(sw.designs):
         r = design_record(d, library_path=library_path, library_sha256=library_sha)
@@ -297,5 +318,5 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
               f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
     print(f"wrote {out}/design.json, {out}/pareto.png")
-    checkpoints.clear()  # the sweep is written: nothing left to resume
+    clear_folder(out / FOLDER)  # the sweep is written: nothing left to resume
     return 0 if any(e["feasible"] for e in entries) else 1

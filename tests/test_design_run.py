@@ -393,3 +393,52 @@ def test_no_feasible_design_exits_1_and_says_so(tmp_path, library, capsys):
     assert "no feasible design found" in capsys.readouterr().err
     rec = json.loads((out / "design.json").read_text())
     assert not rec["feasible"] and rec["message"]
+
+
+def test_checkpoints_never_stop_a_run(tmp_path, library, monkeypatch):
+    """A checkpoint that cannot be written (here `.resume` is a file) is a warning; the
+    run finishes and the clean-up removes the blocker. Other code gives another key."""
+    import design.checkpoint
+    from design.__main__ import main
+    from design.checkpoint import run_key
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.3]\n'
+                      'population = 6\nmax_generations = 3\nrestarts = 0\nmode = "physical"\n')
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / ".resume").write_text("in the way")
+    restore = _dies_at(monkeypatch, 2)
+    with pytest.warns(UserWarning, match="cannot write the checkpoint"):
+        assert main(["run", str(target), "--library", str(library), "--quiet", "--out", str(out)]) == 130
+    restore()
+    assert main(["run", str(target), "--library", str(library), "--quiet", "--out", str(out)]) in (0, 1)
+    assert (out / "design.json").is_file() and not (out / ".resume").exists()
+
+    problem = build_problem(load_target(str(target)), read_library(library).interpolator())
+    settings = OptimiserSettings()
+    key = run_key(problem, settings, "abc")
+    monkeypatch.setattr(design.checkpoint, "code_digest", lambda: "other code")
+    assert run_key(problem, settings, "abc") != key
+
+
+def test_sigterm_saves_the_checkpoint(tmp_path, library):
+    import subprocess
+    import sys
+
+    target = tmp_path / "long.toml"
+    target.write_text('name = "long"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\nT_max = [0.12, 0.3]\n'
+                      'population = 6\nmax_generations = 100000\nrestarts = 0\nmode = "physical"\n')
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "design", "run", str(target), "--library", str(library),
+                             "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:
+            if line.startswith("generation    3"):
+                break
+        proc.terminate()
+        rc = proc.wait(timeout=120)
+    finally:
+        proc.kill()
+    assert rc == 130
+    assert (out / ".resume" / "run.npz").is_file() and not (out / "design.json").exists()
