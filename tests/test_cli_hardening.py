@@ -296,3 +296,10 @@ def test_fig3_table_reads_nulls():
     table = fig3_table({"fig3c": {"rc": 1, "message": "left the range", "actuators": [
         {"name": "a1", "thickness_mm": 4.0, "kappa_max_per_m": None, "K_max": None, "t_at_max_s": None}]}})
     assert "| fig3c | a1 | 4.00 | n/a (n/a) | n/a |" in table and "left the range" in table
+
+
+def test_no_out_folder_for_a_thickness_outside_the_library(tmp_path, capsys, library):
+    path = _system(tmp_path, library, FIG3C.replace("thickness_mm = 4.0", "thickness_mm = 9.0", 1))
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o" / "deep")]) == 2
+    _one_line_error(capsys, r"s\.toml: actuator\(s\) \['a1'\]")
+    assert not (tmp_path / "o").exists()
