@@ -33,6 +33,7 @@ import numpy as np
 
 from .constants import THICKNESS_MAX_M, THICKNESS_MIN_M
 from .library import DEFAULT_GRID_POINTS, RawCurve, write_library
+from .plain import plain
 from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, write_part
 from .schedule import expected_makespan, expected_task_times, longest_first, refinement_order
 
@@ -238,21 +239,6 @@ def _material_from_config(cfg: dict[str, Any]):
     return model(**cfg)
 
 
-def _jsonable(value):
-    """Dataclasses / tuples / numpy scalars to plain JSON-able values."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value
-
-
 def geometry_config() -> dict[str, Any]:
     """The actuator's fixed dimensions (all but t) and the rules deriving the rest [m]."""
     from .geometry import ActuatorGeometry
@@ -304,12 +290,12 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     if preset not in presets:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
     settings = library_settings() if settings is None else settings
-    mesh = _jsonable(presets[preset].parameters())
+    mesh = plain(presets[preset].parameters())
     return {"kind": "fe", "preset": preset, "mesh": mesh,
-            "solver": _jsonable(settings.parameters()),
+            "solver": plain(settings.parameters()),
             "materials": {"ecoflex": _material_config(materials.ecoflex()),
                           "elite": _material_config(materials.elite_double())},
-            "geometry": _jsonable(geometry_config())}
+            "geometry": plain(geometry_config())}
 
 
 def synthetic_config(n_points: int = 200, preset: str = "none") -> dict[str, Any]:
@@ -380,10 +366,10 @@ def _curve_from_result(task: ThicknessTask, mesh, result, t0: float, t_mesh: flo
             "newton_iterations": int(np.sum(np.asarray(result.newton_iterations))),
             "solver_success": bool(getattr(result, "success", False)),
             "solver_message": str(getattr(result, "message", "")),
-            "solver_timings": _jsonable(dict(getattr(result, "timings", {}) or {})),
+            "solver_timings": plain(dict(getattr(result, "timings", {}) or {})),
             "solver_wall_time_s": round(float(getattr(result, "wall_time_s", float("nan"))), 3),
             "mesh_time_s": round(t_mesh, 3),
-            "mesh": _jsonable(mesh_meta),
+            "mesh": plain(mesh_meta),
             "n_nodes": int(mesh.mesh.p.shape[1]), "n_elements": int(mesh.mesh.t.shape[1]),
             **_run_meta(task, t0)}
     return RawCurve(thickness_m=task.thickness_m, volume_change_m3=dv, pressure_Pa=p,

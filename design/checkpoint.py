@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.atomic import atomic_output
+from actuator_fe.plain import plain
 from design.optimiser import History, OptimisationResult
 
 #: The folder of a run's checkpoints, inside its results folder.
@@ -32,22 +33,6 @@ FOLDER = ".resume"
 FORMAT_VERSION = 1
 _SCALARS = ("Z", "generations", "evaluations", "converged_generation", "converged_wall_s",
             "converged_cpu_s", "stop_reason", "wall_s", "cpu_s", "seed", "recent_gain", "still_improving")
-
-
-def _plain(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.generic,)):
-        return value.item()
-    if isinstance(value, (tuple, list)):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, Path):
-        return str(value)
-    if hasattr(value, "__dataclass_fields__"):  # a ResponseTarget
-        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
-    return value
 
 
 def code_digest() -> str:
@@ -70,9 +55,9 @@ def code_digest() -> str:
 def run_key(problem, settings, library_sha256: str) -> str:
     """SHA-256 of what decides a run's (or a sweep's) optimisations, not where its logs go:
     the target, the optimiser settings, the library, the code and the checkpoint format."""
-    target = {f.name: _plain(getattr(problem.target, f.name)) for f in fields(problem.target)
+    target = {f.name: plain(getattr(problem.target, f.name)) for f in fields(problem.target)
               if f.name not in ("source", "description")}
-    opt = {k: _plain(v) for k, v in asdict(settings).items() if k != "log_dir"}
+    opt = {k: plain(v) for k, v in asdict(settings).items() if k != "log_dir"}
     text = json.dumps({"format": FORMAT_VERSION, "target": target, "optimiser": opt,
                        "library_sha256": library_sha256, "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -113,7 +98,7 @@ class SweepCheckpoints:
         file cannot be written: the sweep goes on without it)."""
         path = self._path(k)
         arrays = {f"history_{f.name}": np.asarray(getattr(result.history, f.name)) for f in fields(History)}
-        scalars = json.dumps({name: _plain(getattr(result, name)) for name in _SCALARS})
+        scalars = json.dumps({name: plain(getattr(result, name)) for name in _SCALARS})
         try:
             with atomic_output(path) as tmp:
                 with open(tmp, "wb") as fh:

@@ -34,13 +34,13 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from actuator_fe.atomic import write_text_atomic
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
+from actuator_fe.plain import plain
 from design import lengths as _lengths
 from network.fluid import T_MAX_S
 from network.tube_laws import reynolds_number
@@ -49,23 +49,8 @@ SCHEMA = "viscous-sequencing-design"
 SCHEMA_VERSION = "1.0"
 
 
-def _clean(value):
-    """JSON-safe: numpy to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, np.generic):
-        return _clean(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def write_json(path, record: dict) -> Path:
-    return write_text_atomic(path, json.dumps(_clean(record), indent=2) + "\n")
+    return write_text_atomic(path, json.dumps(plain(record, nonfinite_to_none=True), indent=2) + "\n")
 
 
 def read_design(folder) -> dict:

@@ -19,6 +19,7 @@ import numpy as np
 
 from actuator_fe.atomic import atomic_output
 from actuator_fe.cli_base import UsageError, writable_folder
+from actuator_fe.plain import plain
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 
 HELP = "simulate one network system (TOML) and write its response to --out DIR"
@@ -87,7 +88,7 @@ def run(args) -> int:
             atomic_output(json_path) as json_tmp:
         _write_csv(csv_tmp, response, report)
         _write_png(png_tmp, response, system.name)
-        json_tmp.write_text(json.dumps(_strict(result), indent=2, default=_json_default, allow_nan=False)
+        json_tmp.write_text(json.dumps(plain(result, nonfinite_to_none=True), indent=2, allow_nan=False)
                             + "\n")
     for a in result["actuators"]:
         print(f"{a['name']}: kappa_max = {a['kappa_max_per_m']:.4g} 1/m "
@@ -222,24 +223,3 @@ def _result(system, args, library_path, sha, response, summary, report, xi0, bet
     }
 
 
-def _strict(value):
-    """``value`` with every non-finite float as None (JSON has no NaN or infinity)."""
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _strict(value.tolist())
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
