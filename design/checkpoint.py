@@ -63,19 +63,23 @@ def run_key(problem, settings, library_sha256: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def clear_folder(folder) -> None:
-    """Remove a run's checkpoint folder and everything in it, best effort (a folder that
-    cannot be removed is left, with a warning, and never fails a finished run)."""
+def remove_path(path) -> None:
+    """Remove a file, a link (not what it points to) or a folder with everything in it;
+    nothing when there is nothing. OSError when it cannot."""
     import shutil
 
-    folder = Path(folder)
-    if not folder.exists() and not folder.is_symlink():
-        return
+    path = Path(path)
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.is_dir():
+        shutil.rmtree(path)
+
+
+def clear_folder(folder) -> None:
+    """Remove a run's checkpoint folder (or one checkpoint file), best effort: what cannot
+    be removed is left, with a warning, and never fails a finished run."""
     try:
-        if folder.is_symlink() or not folder.is_dir():
-            folder.unlink()
-        else:
-            shutil.rmtree(folder)
+        remove_path(folder)
     except OSError as exc:
         warnings.warn(f"cannot remove the checkpoints in {folder} ({exc.strerror or exc})", stacklevel=2)
 
@@ -129,10 +133,6 @@ class SweepCheckpoints:
         """The replay log of alpha number ``k``'s CMA-ES run (while it is unfinished)."""
         key = hashlib.sha256(self._meta(k, alpha).encode()).hexdigest()
         return EvaluationLog(self.folder / f"alpha_{k:02d}.evaluations.npz", key)
-
-    def clear(self) -> None:
-        """Remove the checkpoints (once the sweep's results are written); best effort."""
-        clear_folder(self.folder)
 
 
 class EvaluationLog:

@@ -143,10 +143,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     problem, library_path, library_sha = load_problem(args)
     target = problem.target
-    if args.out is not None and not args.out.strip():
-        raise UsageError("--out must not be empty")
-    out = Path(args.out) if args.out else Path("results") / target.name
-    prepare_out(out)
+    out = prepare_out(Path("results") / target.name if args.out is None else args.out)
     from design.solve import settings_for
 
     settings = settings_for(problem, log_dir=out / "cma")
@@ -185,35 +182,33 @@ SENSITIVITY_OUTPUTS = tuple(f"{stem}.{ext}" for stem in ("sensitivity", "sensiti
                             for ext in ("json", "png"))
 
 
-def prepare_out(out: Path) -> None:
+def prepare_out(out) -> Path:
     """Create the run folder ``out`` (UsageError naming ``--out`` when it cannot be) and
     remove what an earlier design run left there: the files its design.json lists, that
     design.json, its sensitivity maps (by their exact names) and its pycma logs. Nothing
     is removed from a folder without a design run's design.json, so a folder never mixes
-    two runs' files and no other file is touched."""
+    two runs' files and no other file is touched. Returns the folder."""
     import json
-    import shutil
 
-    writable_folder(out, "--out")
+    from design.checkpoint import remove_path
+
+    out = writable_folder(out, "--out")
     try:
         old = json.loads((out / "design.json").read_text())
         listed = [v for v in old["files"].values() if isinstance(v, str)]
         if "optimiser" not in old and "multi_objective" not in old:
-            return  # a design.json, but not one a design run wrote
+            return out  # a design.json, but not one a design run wrote
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return  # not a design run's folder, or one we cannot read: leave it alone
+        return out  # not a design run's folder, or one we cannot read: leave it alone
     names = {Path(v).name for v in listed if Path(v).name == v} | {"design.json", *SENSITIVITY_OUTPUTS}
     try:
         for f in (out / n for n in names):
-            if f.is_file() or f.is_symlink():
+            if f.is_file() or f.is_symlink():  # a folder of that name is not ours
                 f.unlink()
-        cma = out / "cma"
-        if cma.is_symlink():
-            cma.unlink()
-        elif cma.is_dir():
-            shutil.rmtree(cma)
+        remove_path(out / "cma")
     except OSError as exc:
         raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc})") from None
+    return out
 
 
 @contextlib.contextmanager
@@ -260,7 +255,7 @@ def _print_summary(rec, out):
 def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
     from design import plots
     from design.multi import sweep
-    from design.results_io import design_record, write_json
+    from design.results_io import design_record
 
     quiet = args.quiet
 

@@ -65,8 +65,6 @@ def run(args) -> int:
         raise UsageError("the inertial tube law needs `radius_mm` on every tube.")
     if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
         raise UsageError(f"--threshold must be a finite curvature K > 0, got {args.threshold}.")
-    if not args.out.strip():
-        raise UsageError("--out must not be empty")
     if args.rtol is None:
         args.rtol = 1e-5 if args.method == "fast" else 1e-8
     library = read_library(library_path)

@@ -243,7 +243,7 @@ def test_interrupted_run_resumes_to_the_same_design(tmp_path, library, monkeypat
 def test_sweep_checkpoints_are_keyed(tmp_path, interp):
     from dataclasses import replace
 
-    from design.checkpoint import SweepCheckpoints, run_key
+    from design.checkpoint import SweepCheckpoints, clear_folder, run_key
     from design.optimiser import minimise
 
     problem = build_problem(_two_actuators(), interp)
@@ -262,7 +262,7 @@ def test_sweep_checkpoints_are_keyed(tmp_path, interp):
     assert SweepCheckpoints(tmp_path / ".resume", "other").load(0, 0.5) is None
     (tmp_path / ".resume" / "alpha_00.npz").write_bytes(b"truncated")
     assert store.load(0, 0.5) is None  # unreadable: recomputed, not trusted
-    store.clear()
+    clear_folder(store.folder)
     assert not (tmp_path / ".resume").exists()
 
 
