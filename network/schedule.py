@@ -89,21 +89,25 @@ class PulseSchedule:
                    switch_times=np.stack([np.zeros_like(t), t], axis=1))
 
     @classmethod
-    def pulses(cls, starts, durations, pressures) -> "PulseSchedule":
+    def pulses(cls, starts, durations, pressures, *, t_max_s: float | None = None) -> "PulseSchedule":
         """One system's train of rectangular pulses, zero pressure in between.
 
         Parameters
         ----------
         starts, durations, pressures : sequence of float, length n
             Normalised start time, duration (> 0) and pressure of each pulse; pulses must
-            not overlap.
+            not overlap. A pulse that starts where the one before ends, up to rounding
+            (0.1 s + 0.9 s against 1.0 s, in units of t_max), starts exactly there.
+        t_max_s : float, optional
+            The unit of time [s]: an overlap is then reported in seconds, as a system file
+            gives the pulses, instead of in normalised time.
 
         Returns
         -------
         PulseSchedule
             n_sys = 1.
         """
-        starts, durations, pressures = (np.asarray(a, float).ravel()
+        starts, durations, pressures = (np.array(a, float).ravel()  # copies: touching starts are set below
                                         for a in (starts, durations, pressures))
         if not (starts.size == durations.size == pressures.size) or starts.size == 0:
             raise ScheduleError("`starts`, `durations` and `pressures` need one entry per pulse.")
@@ -112,11 +116,16 @@ class PulseSchedule:
         order = np.argsort(starts, kind="stable")
         times, levels = [0.0], [0.0]
         end = 0.0
+        before = None
         for k in order:
-            if starts[k] < end - 1e-15:
-                raise ScheduleError(f"pulse {k + 1} starts at T = {starts[k]:g} before the "
-                                    f"previous pulse ends at T = {end:g}.")
+            if abs(starts[k] - end) <= 1e-12 * max(1.0, abs(end)):
+                starts[k] = end  # touching pulses
+            elif starts[k] < end:
+                at = (lambda T: f"{T * t_max_s:g} s") if t_max_s else (lambda T: f"T = {T:g}")
+                raise ScheduleError(f"pulse {k + 1} starts at {at(starts[k])}, before pulse {before + 1} "
+                                    f"ends at {at(end)}: a pulse must not start before the previous pulse ends.")
             times += [starts[k], starts[k] + durations[k]]
+            before = k
             levels += [pressures[k], 0.0]
             end = starts[k] + durations[k]
         return cls(levels=np.array([levels]), switch_times=np.array([times]))

@@ -309,15 +309,7 @@ def _schedule(table: dict, t_max_s: float) -> PulseSchedule:
                 starts.append(start / t_max_s)
                 durations.append(_number(pulse, "duration_s", where) / t_max_s)
                 pressures.append(_pressure(pulse, where))
-            order = np.argsort(starts, kind="stable")
-            for i, j in zip(order[:-1], order[1:]):  # the same check as PulseSchedule's, in seconds
-                end = starts[i] + durations[i]
-                if abs(starts[j] - end) <= 1e-12 * max(1.0, abs(end)):
-                    starts[j] = end  # touching pulses (0.1 s + 0.9 s, then 1.0 s): equal up to rounding
-                elif starts[j] < end:
-                    raise SystemFileError(f"[[input.pulse]] {j + 1} starts at {starts[j] * t_max_s:g} s, before "
-                                          f"pulse {i + 1} ends at {end * t_max_s:g} s.")
-            return PulseSchedule.pulses(starts, durations, pressures)
+            return PulseSchedule.pulses(starts, durations, pressures, t_max_s=t_max_s)
         pressure = _pressure(table, "[input]")
         duration = _number(table, "duration_s", "[input]") / t_max_s
         return PulseSchedule.rectangular(pressure, duration)
@@ -328,14 +320,14 @@ def _schedule(table: dict, t_max_s: float) -> PulseSchedule:
 def _pressure(table, where) -> float:
     """A pulse's pressure in units of G; >= 0, since the library holds inflation only (a
     negative input would deflate the actuators below dV = 0 at once)."""
-    value = table.get("pressure_kPa")
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
+    value = _number(table, "pressure_kPa", where, minimum=None)
+    if value < 0:
         raise SystemFileError(f"{where}: `pressure_kPa` must be >= 0 (the library covers inflation only, "
-                              f"dV >= 0), got {value!r}.")
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > MAX_PRESSURE_KPA:
+                              f"dV >= 0), got {value:g}.")
+    if value > MAX_PRESSURE_KPA:
         raise SystemFileError(f"{where}: `pressure_kPa` must be at most {MAX_PRESSURE_KPA:g} (100 MPa, far "
-                              f"beyond any elastomer actuator), got {value!r}.")
-    return _number(table, "pressure_kPa", where, minimum=None) * 1e3 / G_PA
+                              f"beyond any elastomer actuator), got {value:g}.")
+    return value * 1e3 / G_PA
 
 
 def _keys(table, allowed, where):
