@@ -250,7 +250,7 @@ class Target:
                               f"per generation), got {self.population}")
         if self.diagonal_generations == 1:
             raise TargetError("diagonal_generations must be 0 or >= 2 (pycma refuses 1)")
-        if not (isinstance(self.sigma0, (int, float)) and not isinstance(self.sigma0, bool) and 0 < self.sigma0 <= 1):
+        if not (_is_number(self.sigma0) and 0 < self.sigma0 <= 1):
             raise TargetError(f"sigma0 must lie in (0, 1], got {self.sigma0!r}")
         if self.mode not in MODES:
             raise TargetError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -271,8 +271,7 @@ class Target:
             if key not in _BOUND_KEYS:
                 raise TargetError(f"unknown bounds key {key!r}; known: {sorted(_BOUND_KEYS)}")
             try:
-                if not (isinstance(val, (list, tuple)) and all(
-                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in val)):
+                if not (isinstance(val, (list, tuple)) and all(_is_number(v) for v in val)):
                     raise TypeError("not a list of numbers")
                 lo, hi = (float(v) for v in val)
                 VariableMap(lower=lo, upper=hi,
@@ -422,10 +421,14 @@ def load_target(spec: str) -> Target:
         raise TargetError(f"{path}: {exc}") from exc
 
 
+def _is_number(v) -> bool:
+    """An int or float of TOML, not a bool (which Python counts as an int)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _numbers(data, key):
     val = data[key]
-    if not isinstance(val, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                            for v in val):
+    if not isinstance(val, list) or not all(_is_number(v) for v in val):
         raise TargetError(f"{key} must be a list of numbers, got {val!r}")
     return np.asarray(val, dtype=float)
 
@@ -482,7 +485,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         v = data["tube_radius_mm"]
         if isinstance(v, list):
             kwargs["tube_radius_mm"] = _numbers(data, "tube_radius_mm")
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+        elif _is_number(v):
             kwargs["tube_radius_mm"] = np.array([float(v)])
         else:
             raise TargetError(f"tube_radius_mm must be a number or a list of numbers, got {v!r}")
