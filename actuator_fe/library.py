@@ -136,7 +136,17 @@ class ActuatorLibrary:
     path: Path | None = None
 
     def interpolator(self) -> ActuatorInterpolator:
-        return ActuatorInterpolator(thickness_m=self.thickness_m, dV=self.dV, P=self.P, K=self.K)
+        """The library's interpolator, built once (`read_library` builds it to check the
+        file). LibraryFormatError naming the file when the grid is not one (thicknesses
+        not increasing, a row with fewer than two valid nodes)."""
+        cached = self.__dict__.get("_interpolator")  # not a field: a frozen dataclass's cache
+        if cached is None:
+            try:
+                cached = ActuatorInterpolator(thickness_m=self.thickness_m, dV=self.dV, P=self.P, K=self.K)
+            except ValueError as exc:
+                raise LibraryFormatError(f"{self.path}: {exc}") from None
+            self.__dict__["_interpolator"] = cached
+        return cached
 
     @property
     def v0_m3(self) -> float:
@@ -345,8 +355,8 @@ def read_library(path) -> ActuatorLibrary:
 
 
 def _check_grid(lib: "ActuatorLibrary", path) -> None:
-    """The grid's shapes agree and the interpolator accepts it (increasing thicknesses,
-    two valid nodes per row): LibraryFormatError naming the file otherwise."""
+    """The grid's shapes agree and the interpolator (built here, once) accepts it:
+    LibraryFormatError naming the file otherwise."""
     n_t, n_v = np.shape(lib.thickness_m), np.shape(lib.dV)
     shapes = {"thickness": n_t, "grid/dV": n_v, "grid/P": np.shape(lib.P), "grid/K": np.shape(lib.K),
               "grid/dV_max": np.shape(lib.dV_max)}
@@ -355,10 +365,7 @@ def _check_grid(lib: "ActuatorLibrary", path) -> None:
         raise LibraryFormatError(f"{path}: the grid's shapes do not fit together "
                                  f"(need thickness (n_t,), grid/dV (n_dV,), grid/P and grid/K (n_t, n_dV), "
                                  f"grid/dV_max (n_t,); got {shapes})")
-    try:
-        lib.interpolator()
-    except ValueError as exc:
-        raise LibraryFormatError(f"{path}: {exc}") from None
+    lib.interpolator()
 
 
 def synthetic_curves(thicknesses_m, n_points: int = 200) -> list[RawCurve]:
