@@ -140,10 +140,18 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
 
 
 def run(args) -> int:
+    from actuator_fe.folder_lock import folder_lock
+
     t0 = time.perf_counter()
     problem, library_path, library_sha = load_problem(args)
     target = problem.target
-    out = prepare_out(Path("results") / target.name if args.out is None else args.out)
+    out = writable_folder(Path("results") / target.name if args.out is None else args.out, "--out")
+    with folder_lock(out, "--out"):  # one run at a time: a second would delete this one's files
+        return _run_in(prepare_out(out), problem, library_path, library_sha, args, t0)
+
+
+def _run_in(out, problem, library_path, library_sha, args, t0) -> int:
+    target = problem.target
     from design.solve import settings_for
 
     settings = settings_for(problem, log_dir=out / "cma")

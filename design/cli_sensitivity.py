@@ -35,11 +35,8 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from actuator_fe.library import file_sha256, read_library
-    from design import plots
-    from design.cli_run import resolve_library
-    from design.results_io import read_design, write_json
-    from design.sensitivity import design_from_record, sensitivity_map
+    from actuator_fe.folder_lock import folder_lock
+    from design.results_io import read_design
 
     folder = Path(args.design)
     if args.n_pressure < 2 or args.n_duration < 2:
@@ -51,6 +48,17 @@ def run(args) -> int:
             and args.p_max_kPa > 0 and args.t_max_s > 0):
         raise UsageError("--p-max-kPa and --t-max-s must be finite and positive")
     rec = read_design(folder)
+    with folder_lock(folder, "design folder"):  # not while a design run rewrites it
+        return _map(folder, rec, args)
+
+
+def _map(folder, rec, args) -> int:
+    from actuator_fe.library import file_sha256, read_library
+    from design import plots
+    from design.cli_run import resolve_library
+    from design.results_io import write_json
+    from design.sensitivity import design_from_record, sensitivity_map
+
     lib_rec = rec.get("library") if isinstance(rec.get("library"), dict) else {}
     lib_arg = args.library
     if lib_arg is None and isinstance(lib_rec.get("path"), str) and Path(lib_rec["path"]).is_file():
