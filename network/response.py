@@ -234,7 +234,8 @@ def tube_report(response: Response, radius_m, xi, *, fluid: Fluid = AIR) -> dict
     with np.errstate(invalid="ignore"):
         re = reynolds_number(q, radius[None, :], fluid)
     finite = np.where(np.isfinite(q), np.abs(q), 0.0)
-    max_re = np.nanmax(np.where(np.isfinite(re), re, np.nan), axis=0) if re.size else re
+    known = np.isfinite(re)  # an xi tube without a radius has no Reynolds number: NaN
+    max_re = np.where(known.any(axis=0), np.where(known, re, -np.inf).max(axis=0, initial=-np.inf), np.nan)
     eps = inertia_parameter(radius, fluid, response.t_max_s)
     over = np.where(np.isfinite(re), re, 0.0) > LAMINAR_REYNOLDS_LIMIT
     dt = np.gradient(response.t_s)[:, None]            # sample weights [s]

@@ -174,7 +174,8 @@ def test_xi_tubes_without_radius_and_bad_threshold(tmp_path, capsys, library):
     path = _system(tmp_path, library, text)
     out = tmp_path / "o"
     assert network_main(["simulate", str(path), "--out", str(out), "--method", "fast"]) == 0
-    assert "max Re = n/a" in capsys.readouterr().out
+    cap = capsys.readouterr()
+    assert "max Re = n/a" in cap.out and "warning" not in cap.err, cap.err  # no numpy All-NaN warning
     assert json.loads((out / "response.json").read_text())["tubes"][0]["max_reynolds"] is None
     for bad in ("nan", "inf", "-1"):
         assert network_main(["simulate", str(path), "--out", str(out), "--threshold", bad]) == 2
