@@ -62,7 +62,8 @@ class RawCurve:
         Whether each point's Newton solve converged; unconverged points are kept in the
         raw data but not used for the grid.
     stop_reason : str
-        Why the inflation ended (``K=2 reached``, ``Gent limit``, ``no convergence``...).
+        Why the inflation ended: one of `actuator_fe.solver.StopReason`'s strings
+        (``curvature_reached``, ``gent_limit``, ...); free text for synthetic curves.
     meta : dict
         Per-curve extras (steps, wall time, mesh size); JSON-serialisable.
     """
