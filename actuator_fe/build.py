@@ -324,7 +324,10 @@ def limit_threads(n: int) -> None:
     import ctypes
     import glob
 
-    for path in sorted(glob.glob(f"{sys.prefix}/lib*/**/libmkl_rt.so*", recursive=True), key=len):
+    # MKL's pip wheel puts the library in <prefix>/lib: look there before a recursive
+    # search of the whole environment (0.7 s on this project's virtualenv)
+    found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
+    for path in found or sorted(glob.glob(f"{sys.prefix}/lib*/**/libmkl_rt.so*", recursive=True), key=len):
         try:
             ctypes.CDLL(path).MKL_Set_Num_Threads(ctypes.c_int(int(n)))
             break
