@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .constants import THICKNESS_MAX_M, THICKNESS_MIN_M
+from .interrupts import check_interrupt, interrupted
 from .library import DEFAULT_GRID_POINTS, RawCurve, write_library
 from .plain import plain
 from .parts import TIMING_META_KEYS, find_part, fingerprint, prepare_parts_dir, write_part
@@ -284,7 +285,6 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
         If the preset is unknown.
     """
     from . import materials, meshing
-    from .solver import InflationSettings
 
     presets = getattr(meshing, "PRESETS", None) or getattr(meshing, "MESH_PRESETS", {})
     if preset not in presets:
@@ -396,8 +396,12 @@ def fe_task(task: ThicknessTask) -> TaskOutcome:
         mesh = build_actuator_mesh(task.thickness_m, preset=cfg["preset"], half=True)
         t_mesh = time.perf_counter() - t0
         mats = {name: _material_from_config(m) for name, m in cfg["materials"].items()}
-        result = inflate(mesh, materials=mats, settings=InflationSettings(**cfg["solver"]), progress=None)
+        result = inflate(mesh, materials=mats, settings=InflationSettings(**cfg["solver"]),
+                         progress=lambda info: check_interrupt())  # one a compiled kernel swallowed
     except Exception as exc:  # a failure of this thickness, not of the build
+
+        if interrupted(exc):  # Ctrl-C inside a compiled kernel: the build stops, nothing failed
+            raise KeyboardInterrupt from exc
         return TaskOutcome(thickness_m=task.thickness_m, curve=None,
                            error=f"{type(exc).__name__}: {exc}")
     try:
@@ -694,7 +698,7 @@ def summary_table(report: BuildReport) -> str:
                      f"{m.get('peak_rss_MiB', float('nan')):9.0f}  {o.curve.stop_reason}")
     computed = [o for o in report.outcomes if o.curve is not None and not o.from_part]
     total_task = sum(float(o.curve.meta.get("wall_time_s", 0.0)) for o in computed)
-    lines.append(f"build: {len(report.outcomes)} thicknesses ({report.n_reused} kept, {len(computed)} computed, "
+    lines.append(f"build: {len(report.outcomes)} thickness{'es' if len(report.outcomes) != 1 else ''} ({report.n_reused} kept, {len(computed)} computed, "
                  f"{len(report.failed)} failed), wall {report.wall_time_s:.1f} s, "
                  f"sum of task times {total_task:.1f} s, peak RSS {report.peak_rss_MiB:.0f} MiB, "
                  f"workers {report.workers if report.workers >= 0 else 'dask'}, threads/task {report.threads}")

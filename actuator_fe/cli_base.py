@@ -14,6 +14,8 @@ import sys
 import warnings
 from collections.abc import Sequence
 
+from actuator_fe.interrupts import interruptible, interrupted
+
 
 class UsageError(ValueError):
     """Bad user input; the message names the parameter and the constraint."""
@@ -37,6 +39,13 @@ def writable_folder(folder, what: str = "--out"):
         raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
     if not os.access(folder, os.W_OK | os.X_OK):
         raise UsageError(f"{what} {folder} is not writable")
+    import tempfile
+
+    try:  # os.access says yes to root everywhere (/proc): try a file
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise UsageError(f"{what} {folder} is not writable ({exc.strerror})") from None
     return folder
 
 
@@ -76,7 +85,8 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(modules[args.command].run(args) or 0)
+        with interruptible():
+            return int(modules[args.command].run(args) or 0)
     except (UsageError, FileNotFoundError) as exc:
         print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -90,3 +100,8 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
     except KeyboardInterrupt:
         print(f"{prog} {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if interrupted(exc):  # a Ctrl-C inside a compiled kernel
+            print(f"{prog} {args.command}: interrupted", file=sys.stderr)
+            return 130
+        raise

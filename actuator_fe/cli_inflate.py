@@ -18,6 +18,7 @@ anyway), 2 for bad arguments.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import sys
@@ -25,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from actuator_fe.atomic import write_text_atomic
 from actuator_fe.cli_base import UsageError, writable_folder
-from actuator_fe.cli_solver import add_solver_arguments, solver_overrides
+from actuator_fe.cli_solver import add_solver_arguments, check_threads, solver_overrides
+from actuator_fe.interrupts import check_interrupt
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 from actuator_fe.meshing import PRESETS
 
@@ -39,8 +42,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--thickness", type=float, required=True, metavar="MM",
                         help="top-layer thickness t [mm], in [1.5, 4.0]")
     parser.add_argument("--mesh", default="library",
-                        help=f"mesh preset ({', '.join(PRESETS)}) or a .msh file with its .json sidecar "
-                             "(default: library)")
+                        help=f"mesh preset ({', '.join(PRESETS)}) or an actuator .msh file with its .json "
+                             "sidecar, as `actuator_fe meshes` writes them, meshed at --thickness and with "
+                             "--half or --full as given (default: library)")
     parser.add_argument("--out", required=True, help="output folder (created if missing)")
     half = parser.add_mutually_exclusive_group()
     half.add_argument("--half", dest="half", action="store_true", default=True,
@@ -51,7 +55,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--k-stop", type=float, default=2.0, metavar="K",
                         help="stop at this normalised curvature kappa/kappa_ref (default: 2)")
     parser.add_argument("--threads", type=int, default=0, metavar="N",
-                        help="BLAS/PARDISO/numba threads (default 0: the environment's). In the default "
+                        help="BLAS/PARDISO/numba threads, at most 1024 (default 0: the environment's). In the default "
                              "reproducible mode a curve repeats bit for bit, on one thread or two; with "
                              "--reproducible no, PARDISO's rounding on two threads varies from run to run, "
                              "and at a crease-like spot that can change where a curve stops")
@@ -59,33 +63,79 @@ def add_arguments(parser) -> None:
 
 
 def _check_args(args) -> dict:
-    """Check the arguments (`UsageError` names a bad one) and create ``--out``; returns
-    the solver options' `InflationSettings` overrides."""
+    """Check the arguments (`UsageError` names a bad one); returns the solver options'
+    `InflationSettings` overrides. ``--out`` is made later, once the mesh has loaded."""
     if not (math.isfinite(args.thickness) and 1.5 <= args.thickness <= 4.0):
         raise UsageError(f"--thickness must be in [1.5, 4.0] mm (got {args.thickness:g})")
     mesh_path = Path(args.mesh)
     if args.mesh not in PRESET_NAMES and mesh_path.suffix != ".msh":
         raise UsageError(f"--mesh must be one of {', '.join(PRESET_NAMES)} or a .msh file (got {args.mesh!r})")
-    if mesh_path.suffix == ".msh" and not mesh_path.is_file():
-        raise UsageError(f"--mesh file {args.mesh} does not exist")
+    if mesh_path.suffix == ".msh":
+        if not mesh_path.exists():
+            raise UsageError(f"--mesh file {args.mesh} does not exist")
+        if not mesh_path.is_file():
+            raise UsageError(f"--mesh {args.mesh} is not a file")
+        if not mesh_path.with_suffix(".json").is_file():  # without it: no symmetry plane, no geometry
+            raise UsageError(f"--mesh {args.mesh} has no sidecar {mesh_path.with_suffix('.json').name} "
+                             "(its symmetry plane and geometry; `actuator_fe meshes` writes both)")
     overrides = solver_overrides(args)
-    if not (args.k_stop > 0):
-        raise UsageError(f"--k-stop must be > 0 (got {args.k_stop:g})")
-    if args.threads < 0:
-        raise UsageError(f"--threads must be >= 0 (got {args.threads})")
-    args.out = writable_folder(args.out, "--out")
+    if not (0 < args.k_stop < math.inf):
+        raise UsageError(f"--k-stop must be finite and > 0 (got {args.k_stop:g})")
+    check_threads(args.threads)
     return overrides
 
 
 def _load_mesh(args):
-    """The committed mesh when one matches (no gmsh needed), else build it with gmsh."""
-    if args.mesh.endswith(".msh"):
-        from actuator_fe.mesh_io import read_msh
+    """The committed mesh when one matches (no gmsh needed), else build it with gmsh; a
+    .msh file must be the actuator that ``--thickness`` and ``--half``/``--full`` say."""
+    if not args.mesh.endswith(".msh"):
+        from actuator_fe.meshing import actuator_mesh
 
-        return read_msh(args.mesh)
-    from actuator_fe.meshing import actuator_mesh
+        return actuator_mesh(args.thickness, preset=args.mesh, half=args.half)
+    import json
 
-    return actuator_mesh(args.thickness, preset=args.mesh, half=args.half)
+    from actuator_fe.mesh_io import read_msh
+
+    try:
+        tagged = read_msh(args.mesh)
+    except json.JSONDecodeError:
+        raise UsageError(f"--mesh {args.mesh} cannot be read (its .json sidecar is not valid JSON)") from None
+    except (OSError, ValueError, IndexError, KeyError) as exc:  # not gmsh, truncated, groups missing
+        raise UsageError(f"--mesh {args.mesh} cannot be read ({exc})") from None
+    meta = tagged.meta or {}
+    t_m = (meta.get("geometry") or {}).get("thickness_m") if isinstance(meta.get("geometry"), dict) else None
+    if meta.get("kind") != "actuator" or not isinstance(t_m, (int, float)):
+        raise UsageError(f"--mesh {args.mesh} is not an actuator mesh (its sidecar gives no actuator geometry)")
+    if abs(t_m * 1e3 - args.thickness) > 1e-6:
+        raise UsageError(f"--thickness {args.thickness:g} mm disagrees with --mesh {args.mesh} "
+                         f"(meshed at t = {t_m * 1e3:g} mm)")
+    if "half" in meta and bool(meta["half"]) != bool(args.half):
+        raise UsageError(f"--mesh {args.mesh} is a {'half' if meta['half'] else 'full'} model: give "
+                         f"{'--half (the default)' if meta['half'] else '--full'}")
+    return tagged
+
+
+#: What an inflation writes into ``--out`` (removed before a new run, so that a folder
+#: never mixes two runs).
+OUTPUTS = ("curves.csv", "curves.json", "curves.png")
+
+
+def _clear_previous(out: Path) -> None:
+    """Remove an earlier inflation's files from ``out``: `OUTPUTS` and the ParaView
+    series in ``out/vtu`` (``inflation.pvd`` and ``inflation_NNNN.vtu``), nothing else."""
+    import re
+
+    try:
+        for name in OUTPUTS:
+            if (out / name).is_file():
+                (out / name).unlink()
+        vtu = out / "vtu"
+        if vtu.is_dir():
+            for f in vtu.iterdir():
+                if f.is_file() and (f.name == "inflation.pvd" or re.fullmatch(r"inflation_\d{4}\.vtu", f.name)):
+                    f.unlink()
+    except OSError as exc:
+        raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc.strerror})") from None
 
 
 def _progress_bar(k_stop: float, enabled: bool):
@@ -114,11 +164,12 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
             "curvature_per_m": result.curvature_per_m, "K": K, "converged": result.converged.astype(int),
             "newton_iterations": result.newton_iterations, "residual_norm": result.residual_norms,
             "gent_lock_fraction": result.gent_fraction}
-    with open(out / "curves.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(list(cols))
-        for row in zip(*cols.values()):
-            w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else int(v) for v in row])
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(list(cols))
+    for row in zip(*cols.values()):
+        w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else int(v) for v in row])
+    write_text_atomic(out / "curves.csv", text.getvalue())
     meta = {k: v for k, v in (tagged.meta or {}).items() if isinstance(v, (int, float, str, bool, dict, list))}
     doc = {"thickness_mm": args.thickness, "mesh": args.mesh, "half": bool(args.half), "threads": args.threads,
            "units": {"volume_change_m3": "m^3", "pressure_Pa": "Pa", "curvature_per_m": "1/m",
@@ -129,7 +180,7 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
            "n_dofs": result.n_dofs, "wall_time_s": result.wall_time_s, "volume_factor": result.volume_factor,
            "timings": result.timings, "settings": result.settings, "mesh_meta": meta,
            "curves": {k: np.asarray(v).tolist() for k, v in cols.items()}}
-    (out / "curves.json").write_text(json.dumps(doc, indent=1, default=float))
+    write_text_atomic(out / "curves.json", json.dumps(doc, indent=1, default=float))
     from actuator_fe.plot_curves import save_curves_png
 
     save_curves_png(out / "curves.png", dv / V0_M3, P, K,
@@ -140,13 +191,14 @@ def run(args) -> int:
     overrides = _check_args(args)
     from actuator_fe.build import library_settings, limit_threads
 
+    settings = library_settings(curvature_stop=args.k_stop, **overrides)  # the library build's: the same curve
     limit_threads(args.threads)
     from actuator_fe.materials import ecoflex, elite_double
     from actuator_fe.solver import inflate
 
     tagged = _load_mesh(args)
-    kw = dict(curvature_stop=args.k_stop, **overrides)
-    settings = library_settings(**kw)  # the library build's settings: the same curve
+    args.out = writable_folder(args.out, "--out")  # made only once everything else is checked
+    _clear_previous(args.out)
     on_step = None
     if args.vtu:
         from actuator_fe.vtu import VtuSeries
@@ -160,9 +212,15 @@ def run(args) -> int:
             series.write(info["dV"], problem.nodal_displacement(z)[:nv])
 
     bar, update = _progress_bar(args.k_stop, not args.no_progress)
+
+    def progress(info):
+        check_interrupt()  # one that a compiled kernel swallowed
+        if update is not None:
+            update(info)
+
     try:
         result = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, settings,
-                         progress=update, on_step=on_step)
+                         progress=progress, on_step=on_step)
     finally:
         if bar is not None:
             bar.close()

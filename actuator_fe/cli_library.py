@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from .cli_base import UsageError, writable_folder
-from .cli_solver import add_solver_arguments, solver_overrides
+from .cli_solver import add_solver_arguments, check_threads, solver_overrides
 
 HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
         "HDF5 file; resumable, parallel (local processes or a Dask cluster)")
@@ -30,8 +30,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, default=2, metavar="N",
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--threads", type=int, default=None, metavar="N",
-                        help="BLAS/PARDISO threads per worker (default: cores / workers; "
-                             "with --scheduler: the cluster's setting)")
+                        help="BLAS/PARDISO threads per worker, at most 1024 (default: cores / workers; 0: the "
+                             "environment's setting; with --scheduler: the cluster's setting)")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="run the tasks on a Dask distributed cluster at ADDR (tcp://host:port)")
     parser.add_argument("--parts", default=None, metavar="DIR",
@@ -57,6 +57,48 @@ def _command_line() -> str:
     return shlex.join(["python", "-m", "actuator_fe", *sys.argv[1:]])
 
 
+def _check_args(args) -> None:
+    """The checks that need no build plan (`UsageError` names the bad argument)."""
+    import math
+    import re
+
+    from .meshing import PRESETS
+
+    if args.thickness is not None and not all(math.isfinite(t) and 1.5 <= t <= 4.0 for t in args.thickness):
+        raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in args.thickness)})")
+    if args.count is not None and args.count < 2:
+        raise UsageError(f"--count must be >= 2 (got {args.count})")
+    if args.grid < 3:
+        raise UsageError(f"--grid must be >= 3 (got {args.grid})")
+    if args.workers < 0:
+        raise UsageError(f"--workers must be >= 0 (got {args.workers})")
+    check_threads(args.threads)
+    if args.mesh not in PRESETS:
+        raise UsageError(f"--mesh must be one of {', '.join(PRESETS)} (got {args.mesh!r})")
+    out = Path(args.out)
+    if out.suffix not in (".h5", ".hdf5"):
+        raise UsageError(f"--out must name an .h5 file (got {args.out})")
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a folder, not a library file")
+    if args.schedule_from not in ("auto", "none") and not Path(args.schedule_from).is_file():
+        raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
+    if args.scheduler is not None and not re.fullmatch(r"(\w+://)?[^\s/:]+:\d+", args.scheduler):
+        raise UsageError(f"--scheduler must be an address like tcp://host:port (got {args.scheduler!r})")
+    if args.figures is not None and args.no_figures:
+        raise UsageError("give --figures or --no-figures, not both")
+    if args.from_parts:  # the parts' own configuration is used: say so rather than ignore these
+        from .build import DEFAULT_PRESET
+
+        given = [flag for flag, on in (("--count", args.count is not None), ("--mesh", args.mesh != DEFAULT_PRESET),
+                                       ("--scheduler", args.scheduler is not None),
+                                       ("--source", args.source != "fe"),
+                                       ("solver options", bool(solver_overrides(args))))
+                 if on]
+        if given:
+            raise UsageError(f"--from-parts writes the library from the part files' own configuration; "
+                             f"{', '.join(given)} cannot change it (drop them)")
+
+
 def run(args) -> int:
     from .build import BuildError, library_settings, plan_build, run_build, summary_table
 
@@ -64,16 +106,9 @@ def run(args) -> int:
         thicknesses = [t * 1e-3 for t in args.thickness]
     else:
         thicknesses = None
-    if args.workers < 0:
-        raise UsageError(f"--workers must be >= 0 (got {args.workers})")
-    if args.threads is not None and args.threads < 0:
-        raise UsageError(f"--threads must be >= 0 (got {args.threads})")
+    _check_args(args)
     overrides = solver_overrides(args)
     out = Path(args.out)
-    if out.suffix not in (".h5", ".hdf5"):
-        raise UsageError(f"--out must name an .h5 file (got {args.out})")
-    if args.schedule_from not in ("auto", "none") and not Path(args.schedule_from).is_file():
-        raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
     try:
         if args.from_parts:
             from .build import default_parts_dir, plan_from_parts
@@ -89,6 +124,9 @@ def run(args) -> int:
                               schedule_from={"auto": "auto", "none": None}.get(args.schedule_from,
                                                                                args.schedule_from))
         writable_folder(out.parent, f"--out {out}: its folder")
+        if not args.no_figures:  # checked now, not after hours of FE
+            writable_folder(Path(args.figures) if args.figures else out.parent / "figures",
+                            "--figures" if args.figures else f"--out {out}: the figures folder")
         if not args.from_parts:  # the build writes its part files there as it goes
             from .build import default_parts_dir
 

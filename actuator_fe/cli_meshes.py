@@ -7,11 +7,12 @@ builds actuator meshes for those thicknesses [mm] with ``--preset``.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
 
-from actuator_fe.cli_base import UsageError
+from actuator_fe.cli_base import UsageError, writable_folder
 
 HELP = "build gmsh meshes: the committed test meshes (default) or actuators for given thicknesses"
 
@@ -19,7 +20,7 @@ HELP = "build gmsh meshes: the committed test meshes (default) or actuators for 
 def add_arguments(parser) -> None:
     from actuator_fe.meshing import PRESETS
 
-    parser.add_argument("--out", type=Path, required=True, help="output folder for the .msh/.json files")
+    parser.add_argument("--out", required=True, help="output folder for the .msh/.json files")
     parser.add_argument("--thickness", type=float, nargs="+", metavar="MM",
                         help="top-layer thicknesses [mm] in [1.5, 4.0]; default: the committed set")
     parser.add_argument("--preset", default="coarse", help=f"mesh preset for --thickness: {', '.join(PRESETS)} (default: coarse)")
@@ -36,19 +37,23 @@ def _specs(args):
     if args.preset not in PRESETS:
         raise UsageError(f"--preset must be one of {', '.join(PRESETS)} (got {args.preset!r})")
     for t in args.thickness:
-        if not 1.5 <= t <= 4.0:
+        if not (math.isfinite(t) and 1.5 <= t <= 4.0):
             raise UsageError(f"--thickness must be in [1.5, 4.0] mm (got {t:g})")
-    return [_actuator_spec(t, not args.full, args.preset) for t in args.thickness]
+    specs = [_actuator_spec(t, not args.full, args.preset) for t in args.thickness]
+    names = [spec.name for spec in specs]
+    for name in names:
+        if names.count(name) > 1:  # the file names give t to 3 decimals
+            same = [f"{t:g}" for t, n in zip(args.thickness, names) if n == name]
+            raise UsageError(f"--thickness {' and '.join(same)} mm would both be written to {name}.msh")
+    return specs
 
 
 def run(args) -> int:
     specs = _specs(args)
-    if args.out.exists() and not args.out.is_dir():
-        raise UsageError(f"--out {args.out} exists and is not a folder")
-    args.out.mkdir(parents=True, exist_ok=True)
+    writable_folder(args.out, "--out")
     for spec in specs:
         t0 = time.perf_counter()
-        tagged = spec.build(path=args.out / f"{spec.name}.msh")
+        tagged = spec.build(path=Path(args.out) / f"{spec.name}.msh")
         m = tagged.mesh
         print(f"{spec.name}: {m.p.shape[1]} nodes, {m.t.shape[1]} tetrahedra, "
               f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 from .cli_base import UsageError
 
+#: Most threads a command accepts (MKL crashed at 100000 and took ten times as long at 20000).
+MAX_THREADS = 1024
+
 
 def add_solver_arguments(parser) -> None:
     """``--max-dv``, ``--gent-stop``, ``--rescue-gent-limit``, ``--inertia-correction``,
@@ -44,8 +47,8 @@ def add_solver_arguments(parser) -> None:
 def solver_overrides(args) -> dict:
     """The `InflationSettings` fields the options set (none for options not given);
     raises `UsageError` naming a bad one."""
-    if args.max_dv is not None and not (args.max_dv > 0):
-        raise UsageError(f"--max-dv must be > 0 (got {args.max_dv:g})")
+    if args.max_dv is not None and not (0 < args.max_dv < float("inf")):
+        raise UsageError(f"--max-dv must be finite and > 0 (got {args.max_dv:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     rescue_limit = _rescue_gent_limit(args.rescue_gent_limit)
@@ -91,3 +94,9 @@ def _rescue_gent_limit(text):
     if not 0.0 <= value <= 1.0:
         raise UsageError(f"--rescue-gent-limit must be 'none' or a number in [0, 1] (got {text!r})")
     return value
+
+
+def check_threads(n, what: str = "--threads") -> None:
+    """UsageError unless ``n`` is None or an integer in [0, `MAX_THREADS`]."""
+    if n is not None and not 0 <= n <= MAX_THREADS:
+        raise UsageError(f"{what} must be in [0, {MAX_THREADS}] (got {n})")

@@ -356,8 +356,8 @@ def read_library(path) -> ActuatorLibrary:
 
 
 def _check_grid(lib: "ActuatorLibrary", path) -> None:
-    """The grid's shapes agree and the interpolator (built here, once) accepts it:
-    LibraryFormatError naming the file otherwise."""
+    """The grid's shapes agree, the interpolator (built here, once) accepts it and the
+    raw curves are the grid's rows: LibraryFormatError naming the file otherwise."""
     n_t, n_v = np.shape(lib.thickness_m), np.shape(lib.dV)
     shapes = {"thickness": n_t, "grid/dV": n_v, "grid/P": np.shape(lib.P), "grid/K": np.shape(lib.K),
               "grid/dV_max": np.shape(lib.dV_max)}
@@ -367,6 +367,10 @@ def _check_grid(lib: "ActuatorLibrary", path) -> None:
                                  f"(need thickness (n_t,), grid/dV (n_dV,), grid/P and grid/K (n_t, n_dV), "
                                  f"grid/dV_max (n_t,); got {shapes})")
     lib.interpolator()
+    raw_t = np.array([c.thickness_m for c in lib.raw])
+    if raw_t.shape != n_t or not np.allclose(raw_t, lib.thickness_m, rtol=0, atol=1e-12):
+        raise LibraryFormatError(f"{path}: its raw curves (t = {', '.join(f'{t * 1e3:g}' for t in raw_t)} mm) "
+                                 f"are not the rows of /thickness ({', '.join(f'{t * 1e3:g}' for t in lib.thickness_m)} mm)")
 
 
 def synthetic_curves(thicknesses_m, n_points: int = 200) -> list[RawCurve]:

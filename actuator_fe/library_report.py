@@ -9,7 +9,6 @@ import the network) on the three validation systems of Fig. 3 with this library.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from pathlib import Path
 
 from .constants import G_PA, V0_M3
 from .features import curve_plateau
-from .library import ActuatorLibrary, read_library
+from .library import ActuatorLibrary, LibraryFormatError, read_library
 from .loo import format_table, leave_one_out, subset_study
 
 #: The validation systems of Fig. 3 (SPEC.md section 7) shipped with the network.
@@ -92,7 +91,7 @@ def fig3_table(results: dict[str, dict]) -> str:
 
 def report(lib: ActuatorLibrary, *, fig3: bool = False) -> str:
     """The markdown tables of a library."""
-    parts = [f"Library `{lib.path}`: {lib.thickness_m.size} thicknesses, mesh preset "
+    parts = [f"Library `{lib.path}`: {lib.thickness_m.size} thickness{'es' if lib.thickness_m.size != 1 else ''}, mesh preset "
              f"`{(lib.attrs.get('mesh') or {}).get('preset')}`, git `{lib.attrs.get('git_commit')}`, "
              f"created {lib.attrs.get('created')}.", "", "### Valid ranges, stop reasons, plateau pressures", "",
              validity_table(lib), ""]
@@ -111,11 +110,23 @@ def report(lib: ActuatorLibrary, *, fig3: bool = False) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m actuator_fe.library_report", description=__doc__.split("\n")[0])
-    ap.add_argument("library")
+    from .cli_base import _Parser
+
+    prog = "python -m actuator_fe.library_report"
+    ap = _Parser(prog=prog, description="Print a library's tables (valid ranges, stop reasons, plateau "
+                                        "pressures, holdout errors, the paper's Fig. 3 cases) as markdown.")
+    ap.add_argument("library", help="the library .h5 file (e.g. library/actuators.h5)")
     ap.add_argument("--fig3", action="store_true", help="also simulate the Fig. 3 cases with the network")
     args = ap.parse_args(argv)
-    print(report(read_library(args.library), fig3=args.fig3))
+    path = Path(args.library)
+    try:
+        if path.is_dir():
+            raise LibraryFormatError(f"{path} is a folder, not a library file")
+        lib = read_library(path)
+    except (LibraryFormatError, OSError) as exc:  # a bad file is one line, not a traceback
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    print(report(lib, fig3=args.fig3))
     return 0
 
 

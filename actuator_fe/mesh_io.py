@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from actuator_fe.atomic import atomic_output, write_text_atomic
+
 from actuator_fe.tagged_mesh import TaggedMesh
 
 #: The folder of the committed meshes (``meshes/`` at the repository root).
@@ -154,9 +156,12 @@ def read_msh_arrays(path: str | Path) -> MeshArrays:
     Tetrahedra are kept in file order; physical volumes, surfaces and curves become
     `MeshArrays` groups by their names. Points keep meshio's numbering.
     """
-    import meshio
+    import meshio.gmsh
 
-    m = meshio.read(str(path), file_format="gmsh")
+    try:  # gmsh's reader itself: meshio.read prints its own message and calls sys.exit on failure
+        m = meshio.gmsh.read(str(path))
+    except meshio.ReadError as exc:
+        raise MeshFormatError(f"{path} is not a gmsh mesh meshio can read" + (f": {exc}" if str(exc) else "")) from None
     names = {(int(tag), int(dim)): name for name, (tag, dim) in
              ((n, v[:2]) for n, v in m.field_data.items())}
     if "gmsh:physical" not in m.cell_data:
@@ -258,7 +263,8 @@ def write_msh(path: str | Path, arrays: MeshArrays, tagged: TaggedMesh | None = 
     mesh = meshio.Mesh(np.asarray(arrays.points, dtype=float), cells,
                        cell_data={"gmsh:physical": tags, "gmsh:geometrical": tags},
                        field_data=field_data)
-    meshio.write(str(path), mesh, file_format="gmsh22", binary=False, float_fmt=".16g")
+    with atomic_output(path) as tmp:  # never a half-written mesh
+        meshio.write(str(tmp), mesh, file_format="gmsh22", binary=False, float_fmt=".16g")
     if tagged is not None:
         write_sidecar(path, tagged)
     return path
@@ -291,7 +297,7 @@ def write_sidecar(path: str | Path, tagged: TaggedMesh) -> Path:
     """Write the ``symmetry`` table and the JSON-serialisable ``meta`` next to a ``.msh``."""
     path = _sidecar(Path(path))
     meta = {k: v for k, v in tagged.meta.items() if k != "source" and _is_json(v)}
-    path.write_text(json.dumps({"symmetry": tagged.symmetry, "meta": meta}, indent=1, sort_keys=True) + "\n")
+    write_text_atomic(path, json.dumps({"symmetry": tagged.symmetry, "meta": meta}, indent=1, sort_keys=True) + "\n")
     return path
 
 

@@ -179,7 +179,7 @@ def write_figures(library, out_dir) -> list[Path]:
 
     for normalised, name in ((False, "family_si.png"), (True, "family_normalised.png")):
         axes = plot_family(lib, normalised=normalised)
-        axes[0].figure.suptitle(f"{lib.thickness_m.size} thicknesses, mesh preset "
+        axes[0].figure.suptitle(f"{lib.thickness_m.size} thickness{'es' if lib.thickness_m.size != 1 else ''}, mesh preset "
                                 f"{(lib.attrs.get('mesh') or {}).get('preset', '?')}")
         save(axes[0].figure, name)
     if lib.thickness_m.size >= 2:

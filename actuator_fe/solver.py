@@ -65,6 +65,14 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sum(a * b))
 
 
+def _reraise_interrupt(exc: Exception) -> None:
+    """A Ctrl-C or SIGTERM that a compiled kernel wrapped is not a failed attempt."""
+    from .interrupts import interrupted
+
+    if interrupted(exc):
+        raise KeyboardInterrupt from exc
+
+
 class StopReason:
     """Why a continuation stopped (the strings stored in `InflationResult.stop_reason`)."""
 
@@ -599,6 +607,7 @@ class _Newton:
         try:
             self.solver.factor(ev.matrix, slot=1)
         except Exception as exc:  # PARDISO errors, singular factors
+            _reraise_interrupt(exc)
             self._anchor_ev = None
             return ev, rn, (False, z, ev, 1, [rn], f"factorisation failed: {exc}")
         self._anchor_ev = ev
@@ -739,6 +748,7 @@ class _Newton:
                 try:
                     shifted = self._factor(evk.matrix, s, probe)
                 except Exception as exc:  # PARDISO errors, singular factors
+                    _reraise_interrupt(exc)
                     self.have_factors = False
                     return False, z, ev, it, history, f"factorisation failed: {exc}"
                 self.have_factors, fresh, slot = True, True, 0
@@ -920,6 +930,7 @@ class _Newton:
             try:
                 self.solver.factor(_diagonal_added(ev.matrix, diag, c * d_u))
             except Exception as exc:
+                _reraise_interrupt(exc)
                 self.have_factors = False
                 return False, z, ev, it, history, f"factorisation failed: {exc}"
             self.have_factors = False  # the factors are of the damped matrix

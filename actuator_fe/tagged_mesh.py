@@ -12,8 +12,14 @@ from typing import Any
 import numpy as np
 
 
-class MissingRegionError(KeyError):
-    """A named region is absent from a mesh; the message lists the names present."""
+class MissingRegionError(KeyError, ValueError):
+    """A named region is absent from a mesh; the message lists the names present.
+
+    A KeyError for lookups, and a ValueError like every input error of the package, so
+    the command lines report it in one line."""
+
+    def __str__(self) -> str:  # KeyError's would quote the message
+        return str(self.args[0]) if self.args else ""
 
 
 def _lookup(kind: str, table: dict[str, np.ndarray], name: str) -> np.ndarray:

@@ -13,6 +13,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from actuator_fe.atomic import atomic_output, write_text_atomic
+
 __all__ = ["VtuSeries"]
 
 
@@ -57,8 +59,9 @@ class VtuSeries:
         name = f"{self.stem}_{len(self.entries):04d}.vtu"
         data = {"displacement": np.asarray(displacement, dtype=float)}
         data.update(point_data or {})
-        meshio.write(self.dir / name, meshio.Mesh(self.points, [("tetra", self.cells)], point_data=data,
-                                                  cell_data={"material": [self.material]}))
+        with atomic_output(self.dir / name) as tmp:  # never a half-written step
+            meshio.write(tmp, meshio.Mesh(self.points, [("tetra", self.cells)], point_data=data,
+                                          cell_data={"material": [self.material]}), file_format="vtu")
         self.entries.append((float(time_value), name))
         self._write_pvd()
         return self.dir / name
@@ -69,4 +72,4 @@ class VtuSeries:
         for t, name in self.entries:
             lines.append(f'    <DataSet timestep="{t:.9g}" group="" part="0" file={quoteattr(name)}/>')
         lines += ["  </Collection>", "</VTKFile>", ""]
-        (self.dir / f"{self.stem}.pvd").write_text("\n".join(lines))
+        write_text_atomic(self.dir / f"{self.stem}.pvd", "\n".join(lines))

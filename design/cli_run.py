@@ -10,8 +10,6 @@ design re-simulated with the minor-loss law), ``response.png`` and ``convergence
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
 import time
 from pathlib import Path
@@ -19,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.cli_base import UsageError, writable_folder
+from actuator_fe.interrupts import check_interrupt
 
 HELP = "inverse design of tubes and input pulse for a target (a shipped name or a TOML file)"
 
@@ -80,12 +79,13 @@ def load_problem(args):
 
 
 def _progress(quiet, prefix=""):
-    if quiet:
-        return None
-
+    """The per-generation callback: a progress line (unless ``quiet``), and the place
+    where an interruption that a compiled kernel swallowed is raised again."""
     def show(gen, best, sigma):
-        print(f"{prefix}generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
-              file=sys.stderr, flush=True)
+        check_interrupt()
+        if not quiet:
+            print(f"{prefix}generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
+                  file=sys.stderr, flush=True)
     return show
 
 
@@ -166,13 +166,12 @@ def _run_in(out, problem, library_path, library_sha, args, t0) -> int:
     if log.saved_generations:
         print(f"resuming: replaying {log.saved_generations} generations saved in {log.path}", file=sys.stderr)
     try:
-        with _sigterm_as_interrupt():
-            design = solve(problem, settings, progress=_progress(args.quiet), objective_wrapper=log.wrap)
-            extra = {"total_wall_time_s": time.perf_counter() - t0}
-            if log.replayed:
-                extra["resumed"] = {"replayed_generations": log.replayed,
-                                    "note": "resumed from a checkpoint: wall and CPU times are this run's only"}
-            rec = write_outputs(design, out, library_path, library_sha, extra=extra)
+        design = solve(problem, settings, progress=_progress(args.quiet), objective_wrapper=log.wrap)
+        extra = {"total_wall_time_s": time.perf_counter() - t0}
+        if log.replayed:
+            extra["resumed"] = {"replayed_generations": log.replayed,
+                                "note": "resumed from a checkpoint: wall and CPU times are this run's only"}
+        rec = write_outputs(design, out, library_path, library_sha, extra=extra)
     except BaseException:
         log.flush()  # best effort: never hides why the run stopped
         raise
@@ -219,23 +218,6 @@ def prepare_out(out) -> Path:
     return out
 
 
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM (``timeout``, a batch scheduler) stops a run as Ctrl-C does: its
-    checkpoint is saved, and the command exits with status 130."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave the signal alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _print_summary(rec, out):
     o = rec.get("optimiser", {})
     print(f"{rec['name']}: Z = {rec['Z']:.5f} after {o.get('generations')} generations "
@@ -268,6 +250,7 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
     quiet = args.quiet
 
     def progress(k, a, gen, best, sigma):
+        check_interrupt()  # one a compiled kernel swallowed
         if not quiet:
             print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
                   file=sys.stderr, flush=True)
@@ -280,9 +263,8 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
     def resumed(k, a):
         print(f"alpha {a:.2f}: resumed from {checkpoints.folder / f'alpha_{k:02d}.npz'}", file=sys.stderr)
 
-    with _sigterm_as_interrupt():
-        sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
-                   checkpoints=checkpoints, resumed=resumed)
+    sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
+               checkpoints=checkpoints, resumed=resumed)
     entries = []
     for k, d in enumerate(sw.designs):
         r = design_record(d, library_path=library_path, library_sha256=library_sha)

@@ -1,9 +1,12 @@
-"""`python -m actuator_fe inflate`: bad arguments give one line and exit 2; a short
-run on the committed coarse mesh writes the curves with units, the figure and the
-ParaView series."""
+"""The FE command lines. `python -m actuator_fe inflate`: bad arguments and bad mesh
+files give one line and exit 2 before anything is written; a short run on the committed
+coarse mesh writes the curves with units, the figure and the ParaView series, and a
+rerun replaces them. `meshes` and `library_report`: bad input is one line too."""
 
 import csv
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 
@@ -14,8 +17,11 @@ from actuator_fe.__main__ import main
     (["--thickness", "5", "--mesh", "coarse"], "--thickness must be in [1.5, 4.0] mm"),
     (["--thickness", "1.0", "--mesh", "coarse"], "--thickness must be in [1.5, 4.0] mm"),
     (["--thickness", "2.0", "--mesh", "bogus"], "--mesh must be one of"),
-    (["--thickness", "2.0", "--mesh", "coarse", "--max-dv", "-1"], "--max-dv must be > 0"),
-    (["--thickness", "2.0", "--mesh", "coarse", "--threads", "-1"], "--threads must be >= 0"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--max-dv", "-1"], "--max-dv must be finite and > 0"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--max-dv", "inf"], "--max-dv must be finite and > 0"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--k-stop", "inf"], "--k-stop must be finite and > 0"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--threads", "-1"], "--threads must be in [0, 1024]"),
+    (["--thickness", "2.0", "--mesh", "coarse", "--threads", "100000"], "--threads must be in [0, 1024]"),
     (["--thickness", "2.0", "--mesh", "coarse", "--gent-stop", "1.5"], "--gent-stop must lie in (0, 1]"),
     (["--thickness", "2.0", "--mesh", "coarse", "--inertia-correction", "-1"],
      "--inertia-correction must lie in [0, 1)"),
@@ -38,6 +44,52 @@ def test_bad_arguments(tmp_path, capsys, argv, needle):
     assert rc == 2
     assert needle in err
     assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()  # refused before the folder is made
+
+
+MESHES = Path(__file__).resolve().parent.parent / "meshes"
+
+
+def _mesh_copy(tmp_path, name="actuator_t4.0_half_coarse", sidecar=True, edit=None):
+    dst = tmp_path / "m" / f"{name}.msh"
+    dst.parent.mkdir(exist_ok=True)
+    text = (MESHES / f"{name}.msh").read_text()
+    dst.write_text(edit(text) if edit else text)
+    if sidecar is True:
+        shutil.copy(MESHES / f"{name}.json", dst.with_suffix(".json"))
+    elif sidecar:
+        dst.with_suffix(".json").write_text(sidecar)
+    return dst
+
+
+@pytest.mark.parametrize("make, extra, needle", [
+    (lambda d: _mesh_copy(d, sidecar=False), [], "has no sidecar actuator_t4.0_half_coarse.json"),
+    (lambda d: _mesh_copy(d, sidecar="{not json"), [], "its .json sidecar is not valid JSON"),
+    (lambda d: _mesh_copy(d, edit=lambda t: "garbage\n"), [], "cannot be read"),
+    (lambda d: _mesh_copy(d, edit=lambda t: t[:3000]), [], "cannot be read"),
+    (lambda d: _mesh_copy(d), ["--thickness", "1.5"], "--thickness 1.5 mm disagrees with --mesh"),
+    (lambda d: _mesh_copy(d), ["--full"], "is a half model: give --half"),
+    (lambda d: _mesh_copy(d, "actuator_t4.0_full_coarse"), [], "is a full model: give --full"),
+    (lambda d: _mesh_copy(d, "shell_octant_ratio1.5_level1"), [], "is not an actuator mesh"),
+    (lambda d: (d / "dir.msh").mkdir() or d / "dir.msh", [], "is not a file"),
+])
+def test_bad_mesh_files(tmp_path, capsys, make, extra, needle):
+    mesh = make(tmp_path)
+    argv = ["inflate", "--thickness", "4.0", "--mesh", str(mesh), "--out", str(tmp_path / "o"), "--max-dv", "0.05"]
+    rc = main(argv[:2] + extra[1:] + argv[3:] if extra[:1] == ["--thickness"] else argv + extra)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_mesh_file_with_its_sidecar_runs_as_the_committed_mesh(tmp_path):
+    mesh = _mesh_copy(tmp_path)
+    for name, m in (("file", str(mesh)), ("preset", "coarse")):
+        assert main(["inflate", "--thickness", "4", "--mesh", m, "--out", str(tmp_path / name),
+                     "--max-dv", "0.05", "--no-progress"]) == 0
+    file_, preset = (json.loads((tmp_path / n / "curves.json").read_text()) for n in ("file", "preset"))
+    assert file_["n_dofs"] == preset["n_dofs"] and file_["volume_factor"] == 2
+    assert file_["curves"]["pressure_Pa"] == preset["curves"]["pressure_Pa"]
 
 
 def test_unwritable_out(tmp_path, capsys):
@@ -63,3 +115,110 @@ def test_short_run_writes_curves(tmp_path):
     assert (out / "curves.png").stat().st_size > 1000
     pvd = (out / "vtu" / "inflation.pvd").read_text()
     assert pvd.count("<DataSet") == len(rows)
+
+
+def test_a_rerun_replaces_the_previous_series(tmp_path):
+    out = tmp_path / "run"
+    base = ["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(out), "--vtu", "--no-progress"]
+    assert main(base + ["--max-dv", "0.3"]) == 0
+    first = sorted(p.name for p in (out / "vtu").iterdir())
+    (out / "notes.txt").write_text("mine")
+    assert main(base + ["--max-dv", "0.05"]) == 0
+    second = sorted(p.name for p in (out / "vtu").iterdir())
+    assert len(second) < len(first)  # the first run's extra steps are gone
+    pvd = (out / "vtu" / "inflation.pvd").read_text()
+    assert pvd.count("<DataSet") == len(second) - 1
+    assert (out / "notes.txt").read_text() == "mine"
+    assert not list(out.rglob(".*.tmp"))
+
+
+def test_a_ctrl_c_inside_a_compiled_kernel_is_an_interruption(monkeypatch, tmp_path, capsys):
+    """numba hands a KeyboardInterrupt on as a SystemError caused by it."""
+    import actuator_fe.solver as solver
+
+    def interrupted_inflate(*a, **k):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") from exc
+
+    monkeypatch.setattr(solver, "inflate", interrupted_inflate)
+    rc = main(["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(tmp_path / "o"), "--no-progress"])
+    assert rc == 130 and capsys.readouterr().err.strip().endswith("interrupted")
+
+
+# ------------------------------------------------------- meshes, library_report -----
+def test_meshes_bad_out_and_clashing_names(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    for argv, needle in ((["--out", str(blocker / "x"), "--thickness", "2"], "--out"),
+                         (["--out", "", "--thickness", "2"], "--out must not be empty"),
+                         (["--out", str(tmp_path / "m"), "--thickness", "2.0", "2.0000001"],
+                          "--thickness 2 and 2 mm would both be written to actuator_t2.0_half_coarse.msh"),
+                         (["--out", str(tmp_path / "m"), "--thickness", "nan"], "--thickness must be in")):
+        assert main(["meshes", *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "m").exists()
+
+
+def test_writable_folder_tries_a_file(tmp_path):
+    """os.access says yes to root everywhere; /proc takes no files."""
+    from actuator_fe.cli_base import UsageError, writable_folder
+
+    assert writable_folder(tmp_path / "new", "--out") == tmp_path / "new"
+    assert list((tmp_path / "new").iterdir()) == []  # the probe leaves nothing
+    if Path("/proc/self").is_dir():
+        with pytest.raises(UsageError, match="--out /proc is not writable"):
+            writable_folder("/proc", "--out")
+
+
+@pytest.fixture(scope="module")
+def small_library(tmp_path_factory):
+    from actuator_fe.library import write_synthetic_library
+
+    return write_synthetic_library(tmp_path_factory.mktemp("lib") / "syn.h5")
+
+
+def _report(argv, capsys):
+    from actuator_fe.library_report import main as report_main
+
+    rc = report_main(argv)
+    return rc, capsys.readouterr()
+
+
+def test_library_report_bad_files_are_one_line(tmp_path, capsys, small_library):
+    import h5py
+
+    (tmp_path / "text.h5").write_text("not hdf5")
+    (tmp_path / "folder.h5").mkdir()
+    no_raw = tmp_path / "no_raw.h5"
+    shutil.copy(small_library, no_raw)
+    with h5py.File(no_raw, "a") as f:
+        del f["raw/001"]
+    for path, needle in ((tmp_path / "missing.h5", "not found"), (tmp_path / "text.h5", "not an HDF5 file"),
+                         (tmp_path / "folder.h5", "is a folder"),
+                         (no_raw, "are not the rows of /thickness")):
+        rc, cap = _report([str(path)], capsys)
+        assert rc == 2 and len(cap.err.strip().splitlines()) == 1 and needle in cap.err, cap.err
+    rc, cap = _report([str(small_library)], capsys)
+    assert rc == 0 and "Valid ranges" in cap.out
+
+
+def test_sigterm_stops_an_inflation_as_ctrl_c_does(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "o"
+    child = subprocess.Popen([sys.executable, "-m", "actuator_fe", "inflate", "--thickness", "4", "--mesh", "coarse",
+                              "--out", str(out), "--vtu", "--no-progress", "--threads", "1"],
+                             stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "vtu" / "inflation.pvd").exists() and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    child.send_signal(signal.SIGTERM)
+    err = child.communicate(timeout=120)[1]
+    assert child.returncode == 130 and err.strip().endswith("interrupted"), err
+    assert not (out / "curves.json").exists() and not list(out.rglob(".*.tmp"))

@@ -245,15 +245,23 @@ def _cli(*args, cwd=REPO):
 
 
 @pytest.mark.parametrize("args, msg", [
-    (["--thickness", "1.0"], "outside [1.5, 4.0] mm"),
-    (["--count", "1"], "count must be"),
+    (["--thickness", "1.0"], "--thickness values must be in [1.5, 4.0] mm"),
+    (["--thickness", "nan"], "--thickness values must be in [1.5, 4.0] mm"),
+    (["--count", "1"], "--count must be >= 2"),
+    (["--grid", "2"], "--grid must be >= 3"),
     (["--workers", "-1"], "--workers"),
+    (["--threads", "5000"], "--threads must be in [0, 1024]"),
     (["--out", "x.txt"], "--out"),
-    (["--max-dv", "-1"], "--max-dv must be > 0"),
+    (["--max-dv", "-1"], "--max-dv must be finite and > 0"),
+    (["--max-dv", "inf"], "--max-dv must be finite and > 0"),
     (["--gent-stop", "0"], "--gent-stop must lie in (0, 1]"),
     (["--inertia-correction", "1"], "--inertia-correction must lie in [0, 1)"),
-    (["--mesh", "nonesuch", "--thickness", "2"], "unknown mesh preset"),
+    (["--mesh", "nonesuch", "--thickness", "2"], "--mesh must be one of"),
+    (["--source", "synthetic", "--mesh", "nonesuch"], "--mesh must be one of"),
     (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
+    (["--scheduler", "notanaddress"], "--scheduler must be an address like tcp://host:port"),
+    (["--from-parts", "--count", "3"], "--from-parts writes the library from the part files' own configuration"),
+    (["--from-parts", "--max-dv", "3"], "solver options cannot change it"),
 ])
 def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
     r = _cli("--out", str(tmp_path / "l.h5"), *args, "--no-figures")
@@ -274,6 +282,19 @@ def test_cli_unwritable_folders_are_one_line_before_any_work(tmp_path):
         assert "cannot be created" in r.stderr or "is not a folder" in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "l.h5").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+def test_cli_out_and_figures_are_checked_before_the_build(tmp_path):
+    (tmp_path / "dir.h5").mkdir()
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    for args, needle in ((["--out", str(tmp_path / "dir.h5"), "--no-figures"], "is a folder, not a library file"),
+                         (["--out", str(tmp_path / "l.h5"), "--figures", str(blocker)], "--figures"),
+                         (["--out", str(tmp_path / "l.h5"), "--figures", str(blocker), "--no-figures"],
+                          "give --figures or --no-figures, not both")):
+        r = _cli(*args, "--source", "synthetic", "--count", "3")
+        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "l.h5").exists()
 
 def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
     """A library build goes as far as the solver (to K = 2 or the Gent limit) unless
