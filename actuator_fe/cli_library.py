@@ -80,8 +80,15 @@ def _check_args(args) -> None:
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
     if out.is_dir():
         raise UsageError(f"--out {out} is a folder, not a library file")
-    if args.schedule_from not in ("auto", "none") and not Path(args.schedule_from).is_file():
-        raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
+    if args.schedule_from not in ("auto", "none"):
+        if not Path(args.schedule_from).is_file():
+            raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
+        from .library import LibraryFormatError, read_library
+
+        try:  # named on purpose: say so if it cannot serve, rather than fall back silently
+            read_library(args.schedule_from)
+        except (LibraryFormatError, OSError) as exc:
+            raise UsageError(f"--schedule-from {args.schedule_from}: {exc}") from None
     if args.scheduler is not None and not re.fullmatch(r"(\w+://)?[^\s/:]+:\d+", args.scheduler):
         raise UsageError(f"--scheduler must be an address like tcp://host:port (got {args.scheduler!r})")
     if args.figures is not None and args.no_figures:

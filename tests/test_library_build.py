@@ -259,6 +259,7 @@ def _cli(*args, cwd=REPO):
     (["--mesh", "nonesuch", "--thickness", "2"], "--mesh must be one of"),
     (["--source", "synthetic", "--mesh", "nonesuch"], "--mesh must be one of"),
     (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
+    (["--schedule-from", "pyproject.toml"], "not an HDF5 file"),
     (["--scheduler", "notanaddress"], "--scheduler must be an address like tcp://host:port"),
     (["--from-parts", "--count", "3"], "--from-parts writes the library from the part files' own configuration"),
     (["--from-parts", "--max-dv", "3"], "solver options cannot change it"),
