@@ -1,8 +1,6 @@
 """`python -m actuator_fe COMMAND ...`: see `python -m actuator_fe --help`."""
 
-import sys
-
-from actuator_fe.cli_base import run_cli
+from actuator_fe.cli_base import exit_process, run_cli
 
 COMMANDS = {"meshes": "actuator_fe.cli_meshes", "inflate": "actuator_fe.cli_inflate", "library": "actuator_fe.cli_library"}
 
@@ -12,4 +10,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

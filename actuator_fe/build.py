@@ -325,7 +325,7 @@ def limit_threads(n: int) -> None:
     import glob
 
     # MKL's pip wheel puts the library in <prefix>/lib: look there before a recursive
-    # search of the whole environment (0.7 s on this project's virtualenv)
+    # search of the whole environment (0.29 s on this project's virtualenv)
     found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
     for path in found or sorted(glob.glob(f"{sys.prefix}/lib*/**/libmkl_rt.so*", recursive=True), key=len):
         try:
@@ -397,7 +397,9 @@ def fe_task(task: ThicknessTask) -> TaskOutcome:
         t_mesh = time.perf_counter() - t0
         mats = {name: _material_from_config(m) for name, m in cfg["materials"].items()}
         result = inflate(mesh, materials=mats, settings=InflationSettings(**cfg["solver"]),
-                         progress=lambda info: check_interrupt())  # one a compiled kernel swallowed
+                         # in this process (--workers 0) an interrupt a compiled kernel swallowed is
+                         # raised at the next step; spawned workers install no handler (no-op there)
+                         progress=lambda info: check_interrupt())
     except Exception as exc:  # a failure of this thickness, not of the build
 
         if interrupted(exc):  # Ctrl-C inside a compiled kernel: the build stops, nothing failed
@@ -557,10 +559,22 @@ def _iterate_local(task_fn, tasks, workers: int):
                 outcome = TaskOutcome(thickness_m=task.thickness_m, curve=None,
                                       error=f"worker failed: {type(exc).__name__}: {exc}")
             yield task, outcome
+    except BaseException:  # interrupted (a SIGTERM may reach this process alone): stop the
+        _terminate_workers(pool)  # workers now rather than wait for their thicknesses
+        raise
     finally:
         for fut in futures:
             fut.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate_workers(pool) -> None:
+    """Terminate a process pool's workers (their part files are written atomically, so
+    nothing half-written is left; finished thicknesses are kept)."""
+    processes = getattr(pool, "_processes", None) or {}  # CPython's pid -> Process table
+    for proc in list(processes.values()):
+        if proc.is_alive():
+            proc.terminate()
 
 
 def _iterate_dask(task_fn, tasks, scheduler):

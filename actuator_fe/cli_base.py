@@ -25,7 +25,20 @@ def writable_folder(folder, what: str = "--out"):
     """Create ``folder`` if needed and return it as a Path; UsageError naming ``what``
     when it is a file, cannot be created or is not writable (checked before the work
     that will write there, not when the first file is due)."""
-    import os
+    folder = check_creatable(folder, what)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
+    _probe(folder, what)
+    return folder
+
+
+def check_creatable(folder, what: str = "--out"):
+    """UsageError naming ``what`` unless ``folder`` is a writable folder or could be made
+    as one (its nearest existing ancestor is a writable folder); creates nothing.
+    Returns it as a Path. For commands that check their output before slow work
+    (meshing) but make the folder only after all other input checks."""
     from pathlib import Path
 
     if isinstance(folder, str) and not folder.strip():  # Path("") would be the current folder
@@ -33,23 +46,33 @@ def writable_folder(folder, what: str = "--out"):
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{what} {folder} exists and is not a folder")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{what} {folder} is not writable")
+    base = folder
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise UsageError(f"{what} {folder} cannot be created ({base} is not a folder)")
+    _probe(base, what if base == folder else f"{what} {folder}: its folder")
+    return folder
+
+
+def _probe(folder, what: str) -> None:
+    """Create and remove a file in ``folder``: os.access says yes to root everywhere
+    (/proc), a file says whether one can be written."""
+    import os
     import tempfile
 
-    try:  # os.access says yes to root everywhere (/proc): try a file
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{what} {folder} is not writable")
+    try:
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
         raise UsageError(f"{what} {folder} is not writable ({exc.strerror})") from None
-    return folder
 
 
-class _Parser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line and exit status 2."""
+
     def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -65,8 +88,8 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
     commands : dict[str, str]
         Command name -> importable module path.
     """
-    parser = _Parser(prog=prog, description=description)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    parser = OneLineParser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     modules = {}
     for name, modpath in commands.items():
         try:
@@ -105,3 +128,22 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
             print(f"{prog} {args.command}: interrupted", file=sys.stderr)
             return 130
         raise
+
+
+def exit_process(rc: int):
+    """End a ``python -m`` process with status ``rc``. After an interruption (130) the
+    interpreter's teardown is skipped: an interrupt that cut a destructor short (llvmlite's,
+    while numba compiled) made one of 22 SIGTERM-interrupted inflations in a test end in a
+    segfault after the "interrupted" line. Everything a command keeps is written before
+    it returns."""
+    import os
+
+    if rc == 130:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(130)
+    sys.exit(rc)
+

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.atomic import write_text_atomic
-from actuator_fe.cli_base import UsageError, writable_folder
+from actuator_fe.cli_base import UsageError, check_creatable, writable_folder
 from actuator_fe.cli_solver import add_solver_arguments, check_threads, solver_overrides
 from actuator_fe.interrupts import check_interrupt
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
@@ -36,6 +36,9 @@ from actuator_fe.meshing import PRESETS
 HELP = "inflate one actuator (thickness in mm) under volume control and write its p-dv and kappa-dv curves"
 
 PRESET_NAMES = tuple(PRESETS)
+#: How far --thickness may be from a mesh file's own thickness [mm]: mesh file names give
+#: t to three decimals (actuator_t2.571_...), so the name's value is accepted.
+THICKNESS_MATCH_MM = 5e-4
 
 
 def add_arguments(parser) -> None:
@@ -82,6 +85,7 @@ def _check_args(args) -> dict:
     if not (0 < args.k_stop < math.inf):
         raise UsageError(f"--k-stop must be finite and > 0 (got {args.k_stop:g})")
     check_threads(args.threads)
+    check_creatable(args.out, "--out")  # now, not after the meshing; made once all else is checked
     return overrides
 
 
@@ -106,12 +110,15 @@ def _load_mesh(args):
     t_m = (meta.get("geometry") or {}).get("thickness_m") if isinstance(meta.get("geometry"), dict) else None
     if meta.get("kind") != "actuator" or not isinstance(t_m, (int, float)):
         raise UsageError(f"--mesh {args.mesh} is not an actuator mesh (its sidecar gives no actuator geometry)")
-    if abs(t_m * 1e3 - args.thickness) > 1e-6:
-        raise UsageError(f"--thickness {args.thickness:g} mm disagrees with --mesh {args.mesh} "
-                         f"(meshed at t = {t_m * 1e3:g} mm)")
+    if abs(t_m * 1e3 - args.thickness) > THICKNESS_MATCH_MM:
+        raise UsageError(f"--thickness {args.thickness:.10g} mm disagrees with --mesh {args.mesh} "
+                         f"(meshed at t = {t_m * 1e3:.10g} mm)")
     if "half" in meta and bool(meta["half"]) != bool(args.half):
         raise UsageError(f"--mesh {args.mesh} is a {'half' if meta['half'] else 'full'} model: give "
                          f"{'--half (the default)' if meta['half'] else '--full'}")
+    if args.half and not tagged.symmetry:
+        raise UsageError(f"--mesh {args.mesh}: its sidecar has no symmetry plane for a half model")
+    args.thickness = t_m * 1e3  # the mesh's own, to all its digits, in the outputs
     return tagged
 
 
@@ -132,7 +139,7 @@ def _clear_previous(out: Path) -> None:
         vtu = out / "vtu"
         if vtu.is_dir():
             for f in vtu.iterdir():
-                if f.is_file() and (f.name == "inflation.pvd" or re.fullmatch(r"inflation_\d{4}\.vtu", f.name)):
+                if f.is_file() and (f.name == "inflation.pvd" or re.fullmatch(r"inflation_\d{4,}\.vtu", f.name)):
                     f.unlink()
     except OSError as exc:
         raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc.strerror})") from None
@@ -187,6 +194,20 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
                     title=f"t = {args.thickness:g} mm, mesh {args.mesh}: {result.stop_reason}")
 
 
+def _vtu_writer(folder: Path, tagged):
+    """The solver's ``on_step`` callback that writes each converged step to ParaView."""
+    from actuator_fe.vtu import VtuSeries
+
+    material_index = np.zeros(tagged.mesh.nelements, dtype=np.int32)
+    material_index[np.asarray(tagged.subdomain("elite"))] = 1
+    series = VtuSeries(folder, tagged.mesh, material_index)
+    nv = tagged.mesh.nvertices
+
+    def on_step(problem, z, info):
+        series.write(info["dV"], problem.nodal_displacement(z)[:nv])
+    return on_step
+
+
 def run(args) -> int:
     overrides = _check_args(args)
     from actuator_fe.build import library_settings, limit_threads
@@ -199,18 +220,7 @@ def run(args) -> int:
     tagged = _load_mesh(args)
     args.out = writable_folder(args.out, "--out")  # made only once everything else is checked
     _clear_previous(args.out)
-    on_step = None
-    if args.vtu:
-        from actuator_fe.vtu import VtuSeries
-
-        material_index = np.zeros(tagged.mesh.nelements, dtype=np.int32)
-        material_index[np.asarray(tagged.subdomain("elite"))] = 1
-        series = VtuSeries(args.out / "vtu", tagged.mesh, material_index)
-        nv = tagged.mesh.nvertices
-
-        def on_step(problem, z, info):
-            series.write(info["dV"], problem.nodal_displacement(z)[:nv])
-
+    on_step = _vtu_writer(args.out / "vtu", tagged) if args.vtu else None
     bar, update = _progress_bar(args.k_stop, not args.no_progress)
 
     def progress(info):

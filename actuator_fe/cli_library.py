@@ -99,6 +99,7 @@ def _check_args(args) -> None:
         given = [flag for flag, on in (("--count", args.count is not None), ("--mesh", args.mesh != DEFAULT_PRESET),
                                        ("--scheduler", args.scheduler is not None),
                                        ("--source", args.source != "fe"),
+                                       ("--schedule-from", args.schedule_from != "auto"),
                                        ("solver options", bool(solver_overrides(args))))
                  if on]
         if given:

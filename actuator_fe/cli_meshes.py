@@ -43,7 +43,7 @@ def _specs(args):
     names = [spec.name for spec in specs]
     for name in names:
         if names.count(name) > 1:  # the file names give t to 3 decimals
-            same = [f"{t:g}" for t, n in zip(args.thickness, names) if n == name]
+            same = [f"{t:.10g}" for t, n in zip(args.thickness, names) if n == name]
             raise UsageError(f"--thickness {' and '.join(same)} mm would both be written to {name}.msh")
     return specs
 

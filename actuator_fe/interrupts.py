@@ -43,19 +43,22 @@ def interruptible():
     the block runs, so a command ends as an interruption (checkpoints saved, exit
     status 130), and are remembered for `check_interrupt`."""
     global _pending
-    _pending = False
     previous = {}
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, _handler)
-    except ValueError:  # not the main thread: leave the signals alone
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # started as `cmd &`: stay deaf to it
+                previous[sig] = signal.signal(sig, _handler)
+    except ValueError:  # not the main thread: leave the signals (and the flag) alone
         pass
+    if previous:
+        _pending = False
     try:
         yield
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        _pending = False
+        if previous:
+            _pending = False
 
 
 def check_interrupt() -> None:

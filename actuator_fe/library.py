@@ -96,8 +96,8 @@ class RawCurve:
         ok = self.converged & np.isfinite(self.pressure_Pa) & np.isfinite(self.curvature_per_m)
         n = ok.size if ok.all() else int(np.argmin(ok))
         dv, p, k = (a[:n] for a in (self.volume_change_m3, self.pressure_Pa, self.curvature_per_m))
-        keep = np.r_[True, np.diff(dv) > 0] if n else np.zeros(0, bool)
-        keep &= np.maximum.accumulate(np.where(keep, dv, -np.inf)) <= dv
+        # a point is kept when its dv is above every earlier point's: strictly increasing
+        keep = np.r_[True, dv[1:] > np.maximum.accumulate(dv)[:-1]] if n else np.zeros(0, bool)
         return dv[keep], p[keep], k[keep]
 
     def plateau_pressure_Pa(self) -> float:

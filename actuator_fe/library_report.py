@@ -110,10 +110,10 @@ def report(lib: ActuatorLibrary, *, fig3: bool = False) -> str:
 
 
 def main(argv=None) -> int:
-    from .cli_base import _Parser
+    from .cli_base import OneLineParser
 
     prog = "python -m actuator_fe.library_report"
-    ap = _Parser(prog=prog, description="Print a library's tables (valid ranges, stop reasons, plateau "
+    ap = OneLineParser(prog=prog, description="Print a library's tables (valid ranges, stop reasons, plateau "
                                         "pressures, holdout errors, the paper's Fig. 3 cases) as markdown.")
     ap.add_argument("library", help="the library .h5 file (e.g. library/actuators.h5)")
     ap.add_argument("--fig3", action="store_true", help="also simulate the Fig. 3 cases with the network")

@@ -288,6 +288,10 @@ def read_msh(path: str | Path) -> TaggedMesh:
     info = {}
     if _sidecar(path).is_file():
         info = json.loads(_sidecar(path).read_text())
+        if not (isinstance(info, dict) and isinstance(info.get("meta", {}), dict)
+                and isinstance(info.get("symmetry", {}), dict)):
+            raise MeshFormatError(f"{_sidecar(path)} is not a mesh sidecar (an object with "
+                                  "'symmetry' and 'meta' objects)")
     meta = dict(info.get("meta", {}))
     meta["source"] = str(path)
     return tagged_mesh_from_arrays(arrays, symmetry=info.get("symmetry", {}), meta=meta)

@@ -1,8 +1,6 @@
 """`python -m design COMMAND ...`: see `python -m design --help`."""
 
-import sys
-
-from actuator_fe.cli_base import run_cli
+from actuator_fe.cli_base import exit_process, run_cli
 
 COMMANDS = {"run": "design.cli_run", "sensitivity": "design.cli_sensitivity"}
 
@@ -12,4 +10,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

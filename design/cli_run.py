@@ -140,7 +140,7 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
 
 
 def run(args) -> int:
-    from actuator_fe.folder_lock import folder_lock
+    from design.folder_lock import folder_lock
 
     t0 = time.perf_counter()
     problem, library_path, library_sha = load_problem(args)

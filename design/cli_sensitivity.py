@@ -35,7 +35,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from actuator_fe.folder_lock import folder_lock
+    from design.folder_lock import folder_lock
     from design.results_io import read_design
 
     folder = Path(args.design)

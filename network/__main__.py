@@ -1,8 +1,6 @@
 """`python -m network COMMAND ...`: see `python -m network --help`."""
 
-import sys
-
-from actuator_fe.cli_base import run_cli
+from actuator_fe.cli_base import exit_process, run_cli
 
 COMMANDS = {"simulate": "network.cli_simulate"}
 
@@ -12,4 +10,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -154,7 +154,7 @@ def test_meshes_bad_out_and_clashing_names(tmp_path, capsys):
     for argv, needle in ((["--out", str(blocker / "x"), "--thickness", "2"], "--out"),
                          (["--out", "", "--thickness", "2"], "--out must not be empty"),
                          (["--out", str(tmp_path / "m"), "--thickness", "2.0", "2.0000001"],
-                          "--thickness 2 and 2 mm would both be written to actuator_t2.0_half_coarse.msh"),
+                          "--thickness 2 and 2.0000001 mm would both be written to actuator_t2.0_half_coarse.msh"),
                          (["--out", str(tmp_path / "m"), "--thickness", "nan"], "--thickness must be in")):
         assert main(["meshes", *argv]) == 2
         err = capsys.readouterr().err.strip()

@@ -11,7 +11,7 @@ import textwrap
 import pytest
 
 from actuator_fe.cli_base import UsageError
-from actuator_fe.folder_lock import LOCK_NAME, folder_lock
+from design.folder_lock import LOCK_NAME, folder_lock
 from actuator_fe.library import write_synthetic_library
 from design.__main__ import main as design_main
 
@@ -36,7 +36,7 @@ def _hold_in_child(folder):
     """A child process that holds ``folder``'s lock until it is killed."""
     code = textwrap.dedent(f"""
         import sys, time
-        from actuator_fe.folder_lock import folder_lock
+        from design.folder_lock import folder_lock
         with folder_lock({str(folder)!r}):
             print("held", flush=True)
             time.sleep(60)
@@ -67,3 +67,20 @@ def test_a_design_run_into_a_busy_folder_stops_with_one_line(tmp_path, capsys):
     assert (out / LOCK_NAME).exists()  # left by the killed process, but not held
     assert design_main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"]) in (0, 1)
     assert not (out / LOCK_NAME).exists()
+
+
+def test_a_link_or_a_folder_in_the_lock_files_place_is_refused_and_left_alone(tmp_path):
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    link = tmp_path / "a"
+    link.mkdir()
+    (link / LOCK_NAME).symlink_to(precious)
+    with pytest.raises(UsageError, match="cannot create its lock file"):
+        with folder_lock(link):
+            pass
+    assert precious.read_text() == "keep me" and (link / LOCK_NAME).is_symlink()
+    (tmp_path / "b" / LOCK_NAME).mkdir(parents=True)
+    with pytest.raises(UsageError, match=r"lock file \.design-run\.lock \(Is a directory\)"):
+        with folder_lock(tmp_path / "b"):
+            pass
+    assert (tmp_path / "b" / LOCK_NAME).is_dir()

@@ -33,3 +33,47 @@ def test_interrupted_follows_the_cause():
     except SystemError as wrapped:
         assert interrupted(wrapped)
     assert not interrupted(ValueError("a numerical failure"))
+
+
+def _wrapped_interrupt(*args, **kwargs):
+    """What numba raises when a Ctrl-C comes inside a compiled kernel."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as exc:
+        raise SystemError("CPUDispatcher(...) returned a result with an exception set") from exc
+
+
+def test_the_solver_does_not_take_a_wrapped_interrupt_for_a_failed_factorisation(monkeypatch):
+    from actuator_fe.linsolve import SymmetricSolver
+    from actuator_fe.materials import ecoflex, elite_double
+    from actuator_fe.mesh_io import load_committed_mesh
+    from actuator_fe.solver import InflationSettings, inflate
+
+    monkeypatch.setattr(SymmetricSolver, "factor", _wrapped_interrupt)
+    mesh = load_committed_mesh("actuator_t4.0_half_coarse")
+    with pytest.raises(KeyboardInterrupt):  # not a curve that stops on "factorisation failed"
+        inflate(mesh, {"ecoflex": ecoflex(), "elite": elite_double()},
+                InflationSettings(max_volume_change=0.1))
+
+
+def test_a_library_task_does_not_count_an_interrupt_as_a_failed_thickness(monkeypatch):
+    from actuator_fe import build, solver
+
+    monkeypatch.setattr(solver, "inflate", _wrapped_interrupt)
+    plan = build.plan_build(out="unused.h5", thicknesses_m=[4e-3], preset="coarse", schedule_from=None)
+    with pytest.raises(KeyboardInterrupt):
+        build.fe_task(plan.tasks()[0])
+
+
+def test_both_handlers_are_restored_and_an_ignored_signal_stays_ignored():
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # as for a command started with `cmd &`
+    try:
+        with interruptible():
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGINT) is not before
+            os.kill(os.getpid(), signal.SIGTERM)  # ignored: nothing raised, nothing pending
+            check_interrupt()
+        assert signal.getsignal(signal.SIGINT) is before
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)

@@ -297,6 +297,7 @@ def test_cli_out_and_figures_are_checked_before_the_build(tmp_path):
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "l.h5").exists()
 
+
 def test_library_volume_cap_is_a_fingerprinted_knob(tmp_path):
     """A library build goes as far as the solver (to K = 2 or the Gent limit) unless
     capped, and the cap is part of the configuration's fingerprint."""

@@ -166,3 +166,14 @@ def test_reader_does_not_import_fe_packages():
             "bad = [m for m in ('gmsh', 'skfem', 'meshio') if m in sys.modules]; "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_valid_points_increase_strictly():
+    """A curve that turns back in dv (an unconverged excursion) keeps only the points
+    beyond every earlier one: PCHIP needs strictly increasing abscissae."""
+    dv = np.array([0.0, 1.0, 2.0, 1.0, 2.0, 3.0]) * 1e-7
+    c = RawCurve(thickness_m=2e-3, volume_change_m3=dv, pressure_Pa=np.arange(6.0),
+                 curvature_per_m=np.arange(6.0), converged=np.ones(6, bool))
+    x, p, _ = c.valid_points()
+    np.testing.assert_array_equal(x, dv[[0, 1, 2, 5]])
+    np.testing.assert_array_equal(p, [0.0, 1.0, 2.0, 5.0])
