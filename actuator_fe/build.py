@@ -586,7 +586,7 @@ def _iterate_dask(task_fn, tasks, scheduler):
     own = not hasattr(scheduler, "submit")
     try:
         client = Client(scheduler, timeout="30s") if own else scheduler
-    except OSError as exc:
+    except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address Dask can parse
         raise BuildError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
     try:
         futures = {}

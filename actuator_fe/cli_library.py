@@ -60,7 +60,6 @@ def _command_line() -> str:
 def _check_args(args) -> None:
     """The checks that need no build plan (`UsageError` names the bad argument)."""
     import math
-    import re
 
     from .meshing import PRESETS
 
@@ -89,8 +88,6 @@ def _check_args(args) -> None:
             read_library(args.schedule_from)
         except (LibraryFormatError, OSError) as exc:
             raise UsageError(f"--schedule-from {args.schedule_from}: {exc}") from None
-    if args.scheduler is not None and not re.fullmatch(r"(\w+://)?[^\s/:]+:\d+", args.scheduler):
-        raise UsageError(f"--scheduler must be an address like tcp://host:port (got {args.scheduler!r})")
     if args.figures is not None and args.no_figures:
         raise UsageError("give --figures or --no-figures, not both")
     if args.from_parts:  # the parts' own configuration is used: say so rather than ignore these

@@ -260,7 +260,6 @@ def _cli(*args, cwd=REPO):
     (["--source", "synthetic", "--mesh", "nonesuch"], "--mesh must be one of"),
     (["--schedule-from", "nonesuch.h5"], "--schedule-from: no such library file"),
     (["--schedule-from", "pyproject.toml"], "not an HDF5 file"),
-    (["--scheduler", "notanaddress"], "--scheduler must be an address like tcp://host:port"),
     (["--from-parts", "--count", "3"], "--from-parts writes the library from the part files' own configuration"),
     (["--from-parts", "--max-dv", "3"], "solver options cannot change it"),
 ])
@@ -283,6 +282,14 @@ def test_cli_unwritable_folders_are_one_line_before_any_work(tmp_path):
         assert "cannot be created" in r.stderr or "is not a folder" in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "l.h5").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+def test_cli_an_address_dask_cannot_parse_is_an_error_line(tmp_path):
+    pytest.importorskip("distributed")
+    r = _cli("--out", str(tmp_path / "l.h5"), "--scheduler", "notanaddress", "--source", "synthetic",
+             "--count", "3", "--no-figures", "--no-progress")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "error: cannot reach the Dask scheduler 'notanaddress'" in r.stderr.strip().splitlines()[-1]
 
 
 def test_cli_out_and_figures_are_checked_before_the_build(tmp_path):
@@ -600,3 +607,31 @@ def test_from_parts_writes_the_library_with_the_stored_configuration(tmp_path):
     assert_same_library(tmp_path / "first.h5", tmp_path / "again.h5")
     with pytest.raises(B.BuildError, match="no part files"):
         B.plan_from_parts(out=tmp_path / "x.h5", parts_dir=tmp_path / "empty")
+
+
+def test_cli_sigterm_to_the_parent_alone_stops_its_workers(tmp_path):
+    """`kill PID` (docker stop, systemd) reaches the coordinating process only: it must
+    not wait for the workers' thicknesses to finish."""
+    import signal
+    import time
+
+    script = tmp_path / "slow_build.py"
+    script.write_text(
+        "import sys\n"
+        "import actuator_fe.build as b\n"
+        "from actuator_fe.__main__ import main\n"
+        "plain = b.plan_build\n"
+        "b.plan_build = lambda **kw: plain(**{**kw, 'options': {'delay_s': 60}})\n"
+        "if __name__ == '__main__':\n"
+        "    sys.exit(main(sys.argv[1:]))\n")
+    child = subprocess.Popen([sys.executable, str(script), "library", "--source", "synthetic", "--thickness", "2", "3",
+                              "--workers", "2", "--threads", "1", "--out", str(tmp_path / "l.h5"), "--no-figures",
+                              "--no-progress"], cwd=REPO, stderr=subprocess.PIPE, text=True)
+    assert "schedule:" in child.stderr.readline()  # the plan is made and the workers start
+    time.sleep(3)
+    t0 = time.monotonic()
+    child.send_signal(signal.SIGTERM)
+    err = child.communicate(timeout=60)[1]
+    assert child.returncode == 130 and "interrupted" in err, err
+    assert time.monotonic() - t0 < 20  # not the 60 s of a worker's thickness
+    assert not (tmp_path / "l.h5").exists()
