@@ -90,7 +90,7 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
     """
     parser = OneLineParser(prog=prog, description=description)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
-    modules = {}
+    modules, parsers = {}, {}
     for name, modpath in commands.items():
         try:
             mod = importlib.import_module(modpath)
@@ -101,7 +101,10 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         modules[name] = mod
         p = sub.add_parser(name, help=getattr(mod, "HELP", ""), description=getattr(mod, "HELP", ""))
         mod.add_arguments(p)
-    args = parser.parse_args(argv)
+        parsers[name] = p
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the command they were given to, not by the program
+        (parsers.get(args.command) or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     # Warnings of the packages are one line on stderr, like errors.
     warnings.formatwarning = lambda message, category, *a, **k: f"{prog}: warning: {message}\n"
     if args.command is None:

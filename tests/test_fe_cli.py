@@ -222,3 +222,13 @@ def test_sigterm_stops_an_inflation_as_ctrl_c_does(tmp_path):
     err = child.communicate(timeout=120)[1]
     assert child.returncode == 130 and err.strip().endswith("interrupted"), err
     assert not (out / "curves.json").exists() and not list(out.rglob(".*.tmp"))
+
+
+@pytest.mark.parametrize("argv, prog", [(["library", "--bogus"], "python -m actuator_fe library"),
+                                        (["inflate", "--thickness", "2", "--out", "o", "--bogus", "x"], "python -m actuator_fe inflate")])
+def test_an_unknown_argument_is_named_with_its_command(argv, prog, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and err.startswith(f"{prog}: error: unrecognized arguments: --bogus"), err
+    assert len(err.splitlines()) == 1
