@@ -149,4 +149,3 @@ def exit_process(rc: int):
                 pass
         os._exit(130)
     sys.exit(rc)
-
