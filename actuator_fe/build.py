@@ -401,7 +401,6 @@ def fe_task(task: ThicknessTask) -> TaskOutcome:
                          # raised at the next step; spawned workers install no handler (no-op there)
                          progress=lambda info: check_interrupt())
     except Exception as exc:  # a failure of this thickness, not of the build
-
         if interrupted(exc):  # Ctrl-C inside a compiled kernel: the build stops, nothing failed
             raise KeyboardInterrupt from exc
         return TaskOutcome(thickness_m=task.thickness_m, curve=None,

@@ -25,12 +25,13 @@ def writable_folder(folder, what: str = "--out"):
     """Create ``folder`` if needed and return it as a Path; UsageError naming ``what``
     when it is a file, cannot be created or is not writable (checked before the work
     that will write there, not when the first file is due)."""
-    folder = check_creatable(folder, what)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
-    _probe(folder, what)
+    folder = check_creatable(folder, what)  # an existing folder is probed there
+    if not folder.is_dir():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
+        _probe(folder, what)
     return folder
 
 

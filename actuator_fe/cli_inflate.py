@@ -96,8 +96,6 @@ def _load_mesh(args):
         from actuator_fe.meshing import actuator_mesh
 
         return actuator_mesh(args.thickness, preset=args.mesh, half=args.half)
-    import json
-
     from actuator_fe.mesh_io import read_msh
 
     try:

@@ -57,8 +57,9 @@ def _command_line() -> str:
     return shlex.join(["python", "-m", "actuator_fe", *sys.argv[1:]])
 
 
-def _check_args(args) -> None:
-    """The checks that need no build plan (`UsageError` names the bad argument)."""
+def _check_args(args, overrides: dict) -> None:
+    """The checks that need no build plan (`UsageError` names the bad argument);
+    ``overrides`` are the solver options given (`solver_overrides`)."""
     import math
 
     from .meshing import PRESETS
@@ -97,7 +98,7 @@ def _check_args(args) -> None:
                                        ("--scheduler", args.scheduler is not None),
                                        ("--source", args.source != "fe"),
                                        ("--schedule-from", args.schedule_from != "auto"),
-                                       ("solver options", bool(solver_overrides(args))))
+                                       ("solver options", bool(overrides)))
                  if on]
         if given:
             raise UsageError(f"--from-parts writes the library from the part files' own configuration; "
@@ -111,8 +112,8 @@ def run(args) -> int:
         thicknesses = [t * 1e-3 for t in args.thickness]
     else:
         thicknesses = None
-    _check_args(args)
     overrides = solver_overrides(args)
+    _check_args(args, overrides)
     out = Path(args.out)
     try:
         if args.from_parts:

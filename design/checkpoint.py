@@ -91,7 +91,8 @@ class SweepCheckpoints:
         self.folder = Path(folder)
         self.key = key
 
-    def _path(self, k: int) -> Path:
+    def path(self, k: int) -> Path:
+        """The checkpoint file of alpha number ``k``."""
         return self.folder / f"alpha_{k:02d}.npz"
 
     def _meta(self, k: int, alpha: float) -> str:
@@ -100,7 +101,7 @@ class SweepCheckpoints:
     def save(self, k: int, alpha: float, result: OptimisationResult) -> Path | None:
         """Save alpha number ``k``'s result; best effort (None, with a warning, when the
         file cannot be written: the sweep goes on without it)."""
-        path = self._path(k)
+        path = self.path(k)
         arrays = {f"history_{f.name}": np.asarray(getattr(result.history, f.name)) for f in fields(History)}
         scalars = json.dumps({name: plain(getattr(result, name)) for name in _SCALARS})
         try:
@@ -116,7 +117,7 @@ class SweepCheckpoints:
     def load(self, k: int, alpha: float) -> OptimisationResult | None:
         """The saved result of alpha number ``k``, or None when there is none for this key
         (missing, another sweep's, or unreadable)."""
-        path = self._path(k)
+        path = self.path(k)
         if not path.is_file():
             return None
         try:

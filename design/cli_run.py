@@ -190,16 +190,16 @@ SENSITIVITY_OUTPUTS = tuple(f"{stem}.{ext}" for stem in ("sensitivity", "sensiti
 
 
 def prepare_out(out) -> Path:
-    """Create the run folder ``out`` (UsageError naming ``--out`` when it cannot be) and
-    remove what an earlier design run left there: the files its design.json lists, that
-    design.json, its sensitivity maps (by their exact names) and its pycma logs. Nothing
-    is removed from a folder without a design run's design.json, so a folder never mixes
-    two runs' files and no other file is touched. Returns the folder."""
+    """Remove from the run folder ``out`` (made and checked by `writable_folder`) what an
+    earlier design run left there: the files its design.json lists, that design.json, its
+    sensitivity maps (by their exact names) and its pycma logs. Nothing is removed from a
+    folder without a design run's design.json, so a folder never mixes two runs' files and
+    no other file is touched. Returns the folder."""
     import json
 
     from design.checkpoint import remove_path
 
-    out = writable_folder(out, "--out")
+    out = Path(out)
     try:
         old = json.loads((out / "design.json").read_text())
         listed = [v for v in old["files"].values() if isinstance(v, str)]
@@ -261,7 +261,7 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
     checkpoints = SweepCheckpoints(out / FOLDER, run_key(problem, settings, library_sha))
 
     def resumed(k, a):
-        print(f"alpha {a:.2f}: resumed from {checkpoints.folder / f'alpha_{k:02d}.npz'}", file=sys.stderr)
+        print(f"alpha {a:.2f}: resumed from {checkpoints.path(k)}", file=sys.stderr)
 
     sw = sweep(problem, settings, problem.target.alpha, progress=progress, log_dir=out / "cma",
                checkpoints=checkpoints, resumed=resumed)
