@@ -6,6 +6,7 @@ with the reason, when a file is absent."""
 
 import numpy as np
 import pytest
+from scipy.interpolate import PchipInterpolator
 
 from actuator_fe.build import fe_config, library_settings
 from actuator_fe.features import curve_plateau
@@ -80,6 +81,30 @@ def test_leave_one_out_error_within_target(lib):
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     print(f"\nleave-one-out: max P {max(e.P_rel for e in errs):.2%}, max K {max(e.K_rel for e in errs):.2%}")
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
+
+
+def test_raw_points_resolve_each_curve_in_volume(lib):
+    """The volume direction's counterpart of leave-one-out: each curve's PCHIP through
+    every other valid raw point (twice the solver's spacing, up to 1.0 in dV) predicts the
+    points left out within 1 % of the row's range. Measured: P 0.30 %, K 0.30 % on the
+    default file, P 0.34 %, K 0.05 % on the edges file (the largest P errors at the
+    plateau's knee near dV = 1.5). At the solver's own spacing the error is smaller still: a t = 2.9 mm
+    `coarse` curve at max_increment 0.5 against one at 0.25 differs by at most 0.11 % in P
+    and 0.06 % in K (docs/fe-convergence.md, "Twenty-third session")."""
+    worst_p = worst_k = 0.0
+    for c in lib.raw:
+        dv, p, k = c.valid_points()
+        dV, P, K = dv / lib.v0_m3, p / lib.G_Pa, k / lib.kappa_ref_per_m
+        keep = np.zeros(dV.size, bool)
+        keep[::2] = keep[-1] = True
+        for y, name in ((P, "P"), (K, "K")):
+            err = np.abs(PchipInterpolator(dV[keep], y[keep])(dV[~keep]) - y[~keep]).max() / np.ptp(y)
+            if name == "P":
+                worst_p = max(worst_p, err)
+            else:
+                worst_k = max(worst_k, err)
+    print(f"\nevery other raw point: max P {worst_p:.2%}, max K {worst_k:.2%} of the row's range")
+    assert worst_p < 0.01 and worst_k < 0.01
 
 
 def test_one_mesh_topology_for_every_thickness(lib):
