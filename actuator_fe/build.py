@@ -309,12 +309,18 @@ def limit_threads(n: int) -> None:
 
     The environment variables take effect for libraries loaded afterwards; MKL, if
     already loaded, is also told directly through ``mkl_set_num_threads``, and numba's
-    parallel kernels (the FE assembly) through ``numba.set_num_threads``.
+    parallel kernels (the FE assembly) through ``numba.set_num_threads``
+    (``NUMBA_NUM_THREADS`` is set only while numba is not imported yet).
     """
     if not n:
         return
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(int(n))
+    if "numba" not in sys.modules:  # read when numba is imported: its pool then has n threads
+        os.environ["NUMBA_NUM_THREADS"] = str(int(n))
+    # else numba has read it: numba re-reads its environment before every compilation
+    # and, once its threads run, refuses a NUMBA_NUM_THREADS other than the one it read
+    # (a RuntimeError on the first run with a cold cache), so only set_num_threads below
     try:
         import numba
 

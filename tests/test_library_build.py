@@ -635,3 +635,37 @@ def test_cli_sigterm_to_the_parent_alone_stops_its_workers(tmp_path):
     assert child.returncode == 130 and "interrupted" in err, err
     assert time.monotonic() - t0 < 20  # not the 60 s of a worker's thickness
     assert not (tmp_path / "l.h5").exists()
+
+
+def test_limit_threads_after_numba_started_lets_later_compilations_run(tmp_path):
+    """`inflate --threads 1` on a cold numba cache died with numba's "Cannot set
+    NUMBA_NUM_THREADS to a different value once the threads have been launched": the
+    variable was changed after numba had read it, and numba re-reads its environment
+    before every compilation. Here numba's pool is started with 2 threads (set in the
+    environment, whatever the machine's CPUs), the threads are limited to 1, and a new
+    function is compiled (no cache)."""
+    script = textwrap.dedent("""
+        import numba, numpy as np
+        from actuator_fe.build import limit_threads
+
+        @numba.njit(parallel=True)
+        def total(x):
+            s = 0.0
+            for i in numba.prange(x.size):
+                s += x[i]
+            return s
+
+        total(np.ones(8))  # the pool runs
+        limit_threads(1)
+
+        @numba.njit
+        def later(x):  # compiled after the limit: numba reloads its configuration
+            return x + 1
+
+        print(later(1), numba.get_num_threads())
+    """)
+    env = dict(os.environ, NUMBA_NUM_THREADS="2", NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["2", "1"]
