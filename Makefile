@@ -49,7 +49,15 @@ test-slow: $(STAMP)  ## Run the slow verification tests (mesh convergence, fine 
 meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 	$(PY) -m actuator_fe meshes --out meshes
 
+# The settings that change what `make library` builds (the others only change how).
+LIBRARY_CHANGES = $(strip $(if $(filter-out library,$(PRESET)),PRESET) $(if $(THICKNESSES),THICKNESSES) \
+  $(if $(COUNT),COUNT) $(if $(MAX_DV),MAX_DV) $(if $(GENT_STOP),GENT_STOP) $(if $(RESCUE_GENT),RESCUE_GENT) \
+  $(if $(INERTIA),INERTIA) $(if $(SNAP),SNAP) $(if $(RETRY),RETRY) $(if $(PRECISION),PRECISION) \
+  $(if $(REPRODUCIBLE),REPRODUCIBLE))
+
 library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKNESSES, COUNT, WORKERS, THREADS, SCHEDULER, FIGURES, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
+	@if [ "$(origin LIBRARY)" = file ] && [ -n "$(LIBRARY_CHANGES)" ]; then \
+	  echo "make library: $(LIBRARY_CHANGES) change what is built; give LIBRARY=FILE (the default would overwrite the shipped $(LIBRARY))" >&2; exit 2; fi
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(THREADS),--threads $(THREADS)) \

@@ -304,3 +304,20 @@ def test_no_out_folder_for_a_thickness_outside_the_library(tmp_path, capsys, lib
     assert network_main(["simulate", str(path), "--out", str(tmp_path / "o" / "deep")]) == 2
     _one_line_error(capsys, r"s\.toml: actuator\(s\) \['a1'\]")
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(__import__("shutil").which("make") is None, reason="needs make")
+@pytest.mark.parametrize("settings", [["PRESET=coarse", "COUNT=2"], ["MAX_DV=5"]])
+def test_make_library_refuses_to_overwrite_the_shipped_file_with_another_build(settings):
+    """A trial build (another preset, count or solver setting) without LIBRARY= would have
+    replaced library/actuators.h5, which every design reads; make stops before building."""
+    import subprocess
+
+    repo = Path(__file__).resolve().parent.parent
+    before = (repo / "library" / "actuators.h5").stat().st_mtime_ns
+    # PY=false: should the guard fail, the build command fails at once instead of building
+    out = subprocess.run(["make", "-s", "-o", ".venv/.installed", "PY=false", "library", *settings], cwd=repo,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "give LIBRARY=FILE" in out.stderr and "would overwrite the shipped" in out.stderr
+    assert (repo / "library" / "actuators.h5").stat().st_mtime_ns == before
