@@ -220,17 +220,23 @@ def prepare_out(out) -> Path:
 
 def _print_summary(rec, out):
     o = rec.get("optimiser", {})
-    print(f"{rec['name']}: Z = {rec['Z']:.5f} after {o.get('generations')} generations "
+    so_far = rec.get("history", {}).get("best_so_far")
+    fine = (f" (re-simulated on the report's grid; the optimiser's own grid and tolerances gave "
+            f"{so_far[-1]:.6g})" if so_far is not None and len(so_far) else "")
+    print(f"{rec['name']}: Z = {rec['Z']:.5f}{fine} after {o.get('generations')} generations "
           f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
     if o.get("still_improving"):
+        advice = ("widen the bounds of the variables on a bound (warning below) or raise max_generations"
+                  if o.get("at_bounds") else "raise max_generations in the target")
         print(f"note: still improving when the budget ran out (best Z fell by {o['recent_gain']:.3g} in the "
-              f"last generations); raise max_generations in the target", file=sys.stderr)
+              f"last generations); {advice}", file=sys.stderr)
     for a in rec.get("actuators", []):
-        print(f"  actuator {a['index']}: K_max = {a['K_max']:.4f} (target {a['target_K']:g}) at "
-              f"T = {a['T_at_max']:.4f} (target {a['target_T']:g}); d = {a['d']:.4f}, tau = {a['tau']:.4f}")
+        print(f"  actuator {a['index']} (t = {a['thickness_mm']:.3g} mm): K_max = {a['K_max']:.4f} "
+              f"(target {a['target_K']:g}) at T = {a['T_at_max']:.4f} (target {a['target_T']:g}); "
+              f"d = {a['d']:.4f}, tau = {a['tau']:.4f}")
     for t in rec["tubes"]:
         print(f"  tube {t['index']} ({t['from']} -> {t['to']}): xi = {t['xi']:.4g}, "
-              f"L = {t['length_cm']:.3g} cm, R = {t['radius_mm']:.4g} mm")
+              f"L = {t['length_cm']:.3g} cm, R = {t['radius_mm']:.4g} mm, peak Re = {t['peak_reynolds']:.4g}")
     if "p_input_kPa" in rec:
         print(f"  input: {rec['p_input_kPa']:.4g} kPa for {rec['t_input_s']:.4g} s")
     for key, what in (("physical_check", "lengths at peak flow"),
@@ -239,7 +245,13 @@ def _print_summary(rec, out):
         if ph:
             print(f"  physical check ({ph['tube_law']}, {what}): "
                   + (f"Z = {ph['Z']:.5f}" if ph.get("possible") else ph["message"]))
+    _print_warnings(rec)
     print(f"wrote {out}/design.json")
+
+
+def _print_warnings(rec):
+    for w in rec.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
 
 
 def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
@@ -302,6 +314,7 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
                   if e["feasible"] and b["Z"] < e["Z"] - 1e-9 else "")
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
               f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
+    _print_warnings(rec)
     print(f"wrote {out}/design.json, {out}/pareto.png")
     clear_folder(out / FOLDER)  # the sweep is written: nothing left to resume
     return 0 if any(e["feasible"] for e in entries) else 1

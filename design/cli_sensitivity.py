@@ -26,7 +26,7 @@ MAX_SYSTEMS = 20000
 def add_arguments(parser):
     parser.add_argument("design", help="results folder holding design.json (e.g. results/fig5a)")
     parser.add_argument("--library", help="actuator library .h5 (default: the one design.json names, "
-                                          "else the shipped library)")
+                                          "else the shipped library if it is the design's)")
     parser.add_argument("--n-pressure", type=int, default=33, help="grid points in pressure (default 33)")
     parser.add_argument("--n-duration", type=int, default=26, help="grid points in duration (default 26)")
     parser.add_argument("--p-max-kPa", type=float, default=320.0, help="largest pressure [kPa]")
@@ -80,6 +80,10 @@ def _map(folder, rec, args) -> int:
         what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
         raise UsageError(f"{folder / 'design.json'} is not a usable design record ({what})") from None
     if sha != lib_rec.get("sha256"):
+        if args.library is None:  # the design's own library was not found: never map another silently
+            raise UsageError(f"the library {lib_path} is not the design's (design.json names "
+                             f"{lib_rec.get('path')!r}, sha256 {str(lib_rec.get('sha256'))[:12]}...): "
+                             "pass --library PATH to map the design on this or another library")
         print(f"warning: library {lib_path} differs from the design's (checksum)", file=sys.stderr)
     p = np.linspace(0.0, args.p_max_kPa, args.n_pressure)
     t = np.linspace(0.0, args.t_max_s, args.n_duration)

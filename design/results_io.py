@@ -17,16 +17,19 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
   ``kappa_max_per_m``, ``t_at_max_s``, ``d``, ``tau``, ``dK``, ``dT``;
 - ``tubes``: ``from``, ``to``, ``xi`` (designed; physical mode: at peak flow),
   ``length_cm`` (paper mode: recovered at the peak flow), ``radius_mm``,
-  ``peak_flow_mL_s``, ``peak_reynolds``;
+  ``peak_flow_mL_s``, ``peak_reynolds``, ``laminar`` (peak Re <= 2300, the range of the
+  tube laws' f_D = 64/Re);
 - ``physical_check`` (paper mode): the recovered lengths re-simulated with the minor-loss
   law: ``length_cm``, ``Z``, ``actuators``, ``xi_at_peak_flow``, or ``possible = false``
   and why; ``physical_check_mean_flow``: the same with the lengths recovered at each
   tube's mean flow instead of its peak (a comparison, not SPEC.md's rule);
 - ``generations``, ``evaluations``, ``seed``, ``wall_time_s`` and ``optimiser`` (stop
   reason, convergence generation, CPU time, resampled/clipped counts, unit-cube optimum,
-  ``still_improving``: the budget ran out while the best Z was still falling);
+  ``still_improving``: the budget ran out while the best Z was still falling;
+  ``at_bounds``: the variables that ended within 1e-3 of a bound, with their side);
   ``history`` (per generation best/median Z, sigma, mean and std in the unit cube);
-- ``library``: ``path`` and ``sha256``; ``files``: the other outputs;
+- ``library``: ``path`` (absolute) and ``sha256``; ``files``: the other outputs;
+- ``warnings``: sentences on tubes beyond the laminar range and variables on a bound;
 - two targets: ``multi_objective.alpha_sweep`` (per alpha Z, Z1, Z2, pareto, tubes,
   pulses) and the compromise's ``responses``.
 """
@@ -43,7 +46,7 @@ from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 from actuator_fe.plain import plain
 from design import lengths as _lengths
 from network.fluid import T_MAX_S
-from network.tube_laws import reynolds_number
+from network.tube_laws import LAMINAR_REYNOLDS_LIMIT, reynolds_number
 
 SCHEMA = "viscous-sequencing-design"
 SCHEMA_VERSION = "1.0"
@@ -113,6 +116,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "peak_flow_mL_s": float(peak[e] * 1e6),
             "peak_reynolds": float(reynolds_number(peak[e], radius[e])),
         })
+        tubes[-1]["laminar"] = not tubes[-1]["peak_reynolds"] > LAMINAR_REYNOLDS_LIMIT
     pulses = [{"P_input": float(cand.P_input[0, k]), "T_input": float(cand.T_input[0, k]),
                "p_input_kPa": float(cand.P_input[0, k] * G_PA / 1e3),
                "t_input_s": float(cand.T_input[0, k] * T_MAX_S)} for k in range(p.n_resp)]
@@ -166,13 +170,42 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
             "restarts": tgt.restarts, "runs": int(h.run.max()) + 1,
             "resampled": int(h.resampled.sum()), "clipped": int(h.clipped.sum()),
             "x_unit": design.x.tolist(), "labels": p.space.labels,
+            "at_bounds": at_bounds(design.x, p.space.labels),
         }
         rec.update({"generations": o.generations, "evaluations": o.evaluations, "seed": o.seed,
                     "wall_time_s": o.wall_s})
         rec["history"] = {"best_Z": h.best_Z, "median_Z": h.median_Z, "best_so_far": h.best_so_far,
                           "sigma": h.sigma, "mean": h.mean, "std": h.std, "run": h.run}
-    rec["library"] = {"path": str(library_path), "sha256": library_sha256}
+    rec["library"] = {"path": str(Path(library_path).resolve()), "sha256": library_sha256}
+    rec["warnings"] = design_warnings(rec)
     return rec
+
+
+#: How close to 0 or 1 (in the unit cube) a variable counts as sitting on its bound.
+BOUND_TOL = 1e-3
+
+
+def at_bounds(x_unit, labels) -> list[dict]:
+    """The variables of a unit-cube point within `BOUND_TOL` of a bound: label and side."""
+    x = np.asarray(x_unit, float)
+    return [{"label": str(lab), "side": "lower" if v < 0.5 else "upper", "x_unit": float(v)}
+            for lab, v in zip(labels, x) if min(v, 1.0 - v) < BOUND_TOL]
+
+
+def design_warnings(rec) -> list[str]:
+    """What a user should know before trusting a design record, one sentence each: tubes
+    whose peak flow is beyond the laminar range the tube laws assume (f_D = 64/Re), and
+    variables that ended on a bound (the optimum may lie beyond it)."""
+    out = []
+    for t in rec["tubes"]:
+        if not t["laminar"]:
+            out.append(f"tube {t['index']}: peak Re = {t['peak_reynolds']:.4g} > {LAMINAR_REYNOLDS_LIMIT:g}; "
+                       "the tube law assumes laminar flow (f_D = 64/Re), so the modelled flow there is likely too high")
+    bounds = rec.get("optimiser", {}).get("at_bounds", [])
+    if bounds:
+        out.append("on a bound: " + ", ".join(f"{b['label']} ({b['side']})" for b in bounds)
+                   + "; the optimum may lie beyond it (bounds in the target)")
+    return out
 
 
 def _toml_value(v) -> str:

@@ -1,6 +1,7 @@
 """End-to-end design runs on a synthetic library: reproducibility, recovery, round trip."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ pytest.importorskip("network.batch")
 from actuator_fe.library import read_library, write_synthetic_library  # noqa: E402
 from design.evaluate import build_problem, evaluate  # noqa: E402
 from design.optimiser import OptimiserSettings  # noqa: E402
+from design.results_io import design_warnings  # noqa: E402
 from design.solve import analyse, solve  # noqa: E402
 from design.targets import ResponseTarget, Target, load_target  # noqa: E402
 
@@ -132,6 +134,49 @@ def test_cli_run_writes_everything(tmp_path, library, capsys):
     assert any((out / "cma").iterdir())          # pycma's files in the run folder
     assert main(["sensitivity", str(out), "--n-pressure", "4", "--n-duration", "3"]) == 0
     assert (out / "sensitivity.png").is_file()
+    # the library is recorded absolute, so the design maps from any working directory
+    assert rec["library"]["path"] == str(Path(library).resolve())
+    # tubes beyond the tube laws' laminar range and variables on a bound are flagged
+    for t in rec["tubes"]:
+        assert t["laminar"] == (t["peak_reynolds"] <= 2300)
+    assert rec["warnings"] == design_warnings(rec)
+    assert all(f"warning: {w}" in err for w in rec["warnings"])
+
+
+def test_sensitivity_refuses_a_library_that_is_not_the_designs(tmp_path, library, capsys):
+    """A design whose recorded library is gone is not mapped on the shipped one without
+    --library: a wrong map with a warning was the old behaviour."""
+    from design.__main__ import main
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\n'
+                      'T_max = [0.12, 0.14]\npopulation = 8\nmax_generations = 2\nseed = 3\n')
+    out = tmp_path / "res"
+    main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"])
+    rec = json.loads((out / "design.json").read_text())
+    rec["library"]["path"] = str(tmp_path / "moved.h5")
+    (out / "design.json").write_text(json.dumps(rec))
+    capsys.readouterr()
+    grid = ["--n-pressure", "3", "--n-duration", "2"]
+    assert main(["sensitivity", str(out), *grid]) == 2
+    err = capsys.readouterr().err
+    assert "is not the design's" in err and "--library" in err and len(err.strip().splitlines()) == 1
+    assert not (out / "sensitivity.png").exists()
+    assert main(["sensitivity", str(out), "--library", str(library), *grid]) == 0
+
+
+def test_warnings_name_fast_tubes_and_variables_on_a_bound():
+    from design.results_io import at_bounds
+
+    got = at_bounds([0.0002, 0.5, 0.9995, 0.002], ["a", "b", "c", "d"])
+    assert [(b["label"], b["side"]) for b in got] == [("a", "lower"), ("c", "upper")]
+    rec = {"tubes": [{"index": 1, "peak_reynolds": 4186.0, "laminar": False},
+                     {"index": 2, "peak_reynolds": 1292.0, "laminar": True}],
+           "optimiser": {"at_bounds": got}}
+    w = design_warnings(rec)
+    assert len(w) == 2 and w[0].startswith("tube 1: peak Re = 4186 > 2300")
+    assert w[1] == "on a bound: a (lower), c (upper); the optimum may lie beyond it (bounds in the target)"
+    assert design_warnings({"tubes": rec["tubes"][1:], "optimiser": {"at_bounds": []}}) == []
 
 
 def test_multi_objective_sweep_small(tmp_path, library):
