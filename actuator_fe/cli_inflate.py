@@ -189,7 +189,8 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
     from actuator_fe.plot_curves import save_curves_png
 
     save_curves_png(out / "curves.png", dv / V0_M3, P, K,
-                    title=f"t = {args.thickness:g} mm, mesh {args.mesh}: {result.stop_reason}")
+                    title=f"t = {args.thickness:g} mm, mesh {args.mesh}; stop: "
+                          f"{str(result.stop_reason).replace('_', ' ')}")
 
 
 def _vtu_writer(folder: Path, tagged):

@@ -61,8 +61,17 @@ def save_curves_png(path, volume_change, pressure, curvature, title: str = "") -
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    from .constants import G_PA, KAPPA_REF_PER_M, V0_M3
+
     ax_p, ax_k = plot_curves(np.asarray(volume_change), np.asarray(pressure), np.asarray(curvature),
                              marker=".", markersize=4)
+    # the same curves in physical units on the opposite axes
+    v0_mm3 = V0_M3 * 1e9
+    for a, scale, unit in ((ax_p, G_PA / 1e3, "p [kPa]"), (ax_k, KAPPA_REF_PER_M, r"$\kappa$ [1/m]")):
+        top = a.secondary_xaxis("top", functions=(lambda x: x * v0_mm3, lambda x: x / v0_mm3))
+        top.set_xlabel(r"$\Delta v$ [mm$^3$]")
+        right = a.secondary_yaxis("right", functions=(lambda y, c=scale: y * c, lambda y, c=scale: y / c))
+        right.set_ylabel(unit)
     fig = ax_p.figure
     if title:
         fig.suptitle(title)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.cli_base import UsageError, writable_folder
+from actuator_fe.constants import G_PA
 from actuator_fe.interrupts import check_interrupt
 
 HELP = "inverse design of tubes and input pulse for a target (a shipped name or a TOML file)"
@@ -100,8 +101,10 @@ def _panels(design, physical=True):
         title = f"{p.target.name}" + (f" - {r.label}" if p.n_resp > 1 else "") + \
             f": Z = {design.evaluation.Z_resp[0, k]:.4f}" + \
             ("  (dashed: lengths re-simulated with the minor-loss law)" if dashed is not None else "")
+        pulse = (float(design.candidate.T_input[0, k]),
+                 float(design.candidate.P_input[0, k] * G_PA / 1e3))
         panels.append({"T": T, "K": np.asarray(design.response.K)[k], "K_target": r.K_max,
-                       "T_target": r.T_max, "title": title, "dashed": dashed})
+                       "T_target": r.T_max, "title": title, "dashed": dashed, "pulse": pulse})
     return panels
 
 

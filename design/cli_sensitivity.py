@@ -91,7 +91,10 @@ def _map(folder, rec, args) -> int:
     smap = sensitivity_map(problem, cand, p, t)
     wall = time.perf_counter() - t0
     stem = f"sensitivity-{args.response}" if two else "sensitivity"  # one map per target
-    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point)
+    z_design = rec["responses"][k]["Z"] if two else rec.get("Z")
+    title = f"{rec.get('name', folder.name)}" + (f" (target {k + 1})" if two else "") + (
+        f": design Z = {z_design:.4f}" if isinstance(z_design, (int, float)) else "")
+    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point, title=title)
     write_json(folder / f"{stem}.json", {
         "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
         "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.atomic import save_figure_atomic
+from actuator_fe.constants import G_PA
 from network.fluid import T_MAX_S
 from network.plot_response import LEGEND_MAX_ACTUATORS, RAMP_TOP, ramp_colours
 
@@ -30,7 +31,17 @@ def _plt():
     return plt
 
 
-def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
+def value_text(label: str, value: float) -> str:
+    """A design variable's value as a reader wants it: the pulse in kPa and s (the
+    optimiser's P = p/G and T = t/t_max otherwise), the others as they are."""
+    if label.startswith("P_input"):
+        return f"{value * G_PA / 1e3:.4g} kPa"
+    if label.startswith("T_input"):
+        return f"{value * T_MAX_S:.4g} s"
+    return f"{value:.4g}"
+
+
+def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None, pulse=None):
     """K_i(T) with the target points, like the paper's Fig. 5c/g.
 
     Parameters
@@ -42,16 +53,22 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
     K_target, T_target : ndarray, shape (n_act,)
     dashed : ndarray, shape (n_T, n_act), optional
         A second response drawn dashed in the same colours (the physical check).
+    pulse : (float, float), optional
+        (T_input, p_input_kPa): the input pulse, shaded.
     """
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
+    if pulse is not None:
+        ax.axvspan(0.0, pulse[0], color="0.92", zorder=0,
+                   label=f"input: {pulse[1]:.3g} kPa for {pulse[0] * T_MAX_S:.3g} s")
     colors = ramp_colours(K.shape[1])
     for i in range(K.shape[1]):
         ax.plot(T, K[:, i], color=colors[i], lw=1.8, label=f"actuator {i + 1}")
         if dashed is not None:
             ax.plot(T, dashed[:, i], color=colors[i], lw=1.2, ls="--")
         ax.plot(T_target[i], K_target[i], "o", ms=8, mfc="white", mec=colors[i], mew=2)
+    ax.plot([], [], "o", ms=7, mfc="white", mec="0.3", mew=2, label="target (T*, K*)")
     ax.set_xlim(0, 1)
     ax.set_xlabel("T = t / t_max")
     ax.set_ylabel("K = kappa / kappa_ref")
@@ -61,6 +78,9 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None):
     if K.shape[1] <= LEGEND_MAX_ACTUATORS:
         ax.legend(fontsize=8, loc="upper right")
     else:  # forty entries hide the curves: the colour scale names the actuators instead
+        handles, names = ax.get_legend_handles_labels()
+        keep = [i for i, n in enumerate(names) if not n.startswith("actuator ")]
+        ax.legend([handles[i] for i in keep], [names[i] for i in keep], fontsize=8, loc="upper right")
         mappable = plt.cm.ScalarMappable(cmap=plt.cm.viridis,
                                          norm=plt.Normalize(1, 1 + (K.shape[1] - 1) / RAMP_TOP))
         bar = plt.colorbar(mappable, ax=ax, pad=0.12, boundaries=np.arange(0.5, K.shape[1] + 1))
@@ -117,15 +137,18 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     ax.semilogy(g, so_far, "-", lw=1.5, color="k", label="best so far")
     ax.set_xlabel("generation")
     ax.set_ylabel("Z")
-    ax.set_title("dotted: CMA-ES restarts; titles below: the design's values", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    _plain_log_ticks(ax, np.concatenate([best, med, so_far]))
     point = mean[-1] if design_x is None else np.asarray(design_x, float)
     final = values_of(point[None])[0] if values_of is not None else None
     run = np.asarray(history.get("run", np.zeros(g.size, int)))
     starts = g[1:][np.diff(run) != 0] if run.size == g.size else []
     for s0 in starts:
         ax.axvline(s0, color="0.5", ls=":", lw=1)
+    restarts = "dotted: CMA-ES restarts; " if len(starts) else ""
+    ax.set_title(f"{restarts}below: each variable's mean +- std in the unit cube, "
+                 "titled with the design's value", fontsize=9)
     if compact:  # one panel per variable would be a poster: every variable in two panels
         a_mean, a_std = fig.add_subplot(2, 2, 3), fig.add_subplot(2, 2, 4)
         for j, colour in enumerate(ramp_colours(n_var)):
@@ -142,7 +165,7 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
             a.grid(alpha=0.3, which="both")
             for s0 in starts:
                 a.axvline(s0, color="0.5", ls=":", lw=0.8)
-        ax.set_title("dotted: CMA-ES restarts", fontsize=9)
+        ax.set_title("dotted: CMA-ES restarts" if len(starts) else "", fontsize=9)
     for j in range(0 if compact else n_var):
         a = fig.add_subplot(rows, cols, cols + j + 1)
         a.plot(g, mean[:, j], color="C2", lw=1.2)
@@ -150,14 +173,33 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
         a.set_ylim(-0.05, 1.05)
         for s0 in starts:
             a.axvline(s0, color="0.5", ls=":", lw=0.8)
-        a.set_title(labels[j] + (f" -> {final[j]:.4g}" if final is not None else ""), fontsize=9)
+        a.set_title(labels[j] + (f" -> {value_text(labels[j], final[j])}" if final is not None else ""),
+                    fontsize=9)
         a.set_xlabel("generation", fontsize=8)
+        if j % cols == 0:
+            a.set_ylabel("unit cube", fontsize=8)
         a.tick_params(labelsize=7)
         a.grid(alpha=0.3)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def _plain_log_ticks(ax, values):
+    """Plain numbers (1, 2, 5, not 2 x 10^0) on a log axis; the minor ticks labelled too
+    when the data span less than two decades, so a narrow band of Z still reads."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v) & (v > 0)]
+    plain = FuncFormatter(lambda x, _: f"{x:g}")
+    ax.yaxis.set_major_formatter(plain)
+    if v.size and np.log10(v.max() / v.min()) < 2:
+        ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 3.0, 5.0)))
+        ax.yaxis.set_minor_formatter(plain)
+    else:
+        ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def plot_pareto(Z1, Z2, alpha, pareto_mask, compromise, *, ax=None):
@@ -195,7 +237,7 @@ def save_pareto(path, *args, **kw):
     return _save_single(path, plot_pareto, (5.8, 4.6), *args, **kw)
 
 
-def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None):
+def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None, title=""):
     """Z over input pressure and duration (the paper's Fig. S17a).
 
     Parameters
@@ -221,7 +263,9 @@ def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None):
         ax.legend(fontsize=8, loc="upper right")
     ax.set_xlabel("t_input [s]")
     ax.set_ylabel("p_input [kPa]")
-    ax.set_title("grey: left the library's range", fontsize=8)
+    ax.set_xlim(float(np.min(t_s)), float(np.max(t_s)))
+    ax.set_ylim(float(np.min(p_kPa)), float(np.max(p_kPa)))
+    ax.set_title((f"{title}\n" if title else "") + "grey: left the library's range", fontsize=8)
     return ax
 
 

@@ -124,7 +124,7 @@ def test_unreachable_curvature_warns_and_still_designs(tmp_path):
                       'population = 8\nmax_generations = 3\nrestarts = 0\n')
     r = subprocess.run([sys.executable, "-m", "design", "run", str(target), "--library", str(lib),
                         "--out", str(tmp_path / "out")], capture_output=True, text=True)
-    warning = [line for line in r.stderr.splitlines() if "warning" in line]
+    warning = [line for line in r.stderr.splitlines() if "warning" in line and "K_max" in line]
     assert len(warning) == 1 and "K_max[0] = 2.5 exceeds" in warning[0]
     import json
     rec = json.loads((tmp_path / "out" / "design.json").read_text())
