@@ -14,7 +14,8 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
 - ``thickness_mm`` (n_act), ``p_input_kPa``, ``t_input_s``, ``P_input`` (p/G),
   ``T_input`` (t/t_max) - for two targets these sit in ``responses[k]`` instead;
 - ``actuators``: per actuator ``target_K``, ``target_T``, ``K_max``, ``T_at_max``,
-  ``kappa_max_per_m``, ``t_at_max_s``, ``d``, ``tau``, ``dK``, ``dT``;
+  ``kappa_max_per_m``, ``t_at_max_s``, ``d``, ``tau``, ``dK``, ``dT``, ``dV_max_reached``
+  (its largest volume) and ``dV_library_range`` (the library's range at its thickness);
 - ``tubes``: ``from``, ``to``, ``xi`` (designed; physical mode: at peak flow),
   ``length_cm`` (paper mode: recovered at the peak flow), ``radius_mm``,
   ``peak_flow_mL_s``, ``peak_reynolds``, ``laminar`` (peak Re <= 2300, the range of the
@@ -29,7 +30,8 @@ design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
   ``at_bounds``: the variables that ended within 1e-3 of a bound, with their side);
   ``history`` (per generation best/median Z, sigma, mean and std in the unit cube);
 - ``library``: ``path`` (absolute) and ``sha256``; ``files``: the other outputs;
-- ``warnings``: sentences on tubes beyond the laminar range and variables on a bound;
+- ``warnings``: sentences on tubes beyond the laminar range, actuators filled to 95 % or
+  more of the library's range, and variables on a bound;
 - two targets: ``multi_objective.alpha_sweep`` (per alpha Z, Z1, Z2, pareto, tubes,
   pulses) and the compromise's ``responses``.
 """
@@ -76,6 +78,9 @@ def response_record(design, evaluation, k: int, response) -> dict:
     """Per-actuator record of response k of an evaluated design (n = 1)."""
     tgt = design.problem.target.responses[k]
     terms = evaluation.terms[k]
+    dV = np.asarray(response.dV)[k]
+    reached = np.where(np.isfinite(dV), dV, -np.inf).max(axis=0)  # the largest volume of each actuator
+    dV_range = design.problem.interpolator.dV_max(design.candidate.thickness_m[0])
     acts = []
     for i in range(tgt.n_act):
         acts.append({
@@ -87,6 +92,7 @@ def response_record(design, evaluation, k: int, response) -> dict:
             "t_at_max_s": float(terms.T_at_max[0, i] * T_MAX_S),
             "d": float(terms.d[0, i]), "tau": float(terms.tau[0, i]),
             "dK": float(terms.dK[0, i]), "dT": float(terms.dT[0, i]),
+            "dV_max_reached": float(reached[i]), "dV_library_range": float(dV_range[i]),
         })
     ok = bool(np.asarray(response.ok).reshape(-1)[k])
     return {"label": tgt.label, "Z": float(terms.Z[0]), "simulation_ok": ok,
@@ -181,6 +187,8 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
     return rec
 
 
+#: An actuator filled to this fraction of the library's range at its thickness is flagged.
+RANGE_EDGE = 0.95
 #: How close to 0 or 1 (in the unit cube) a variable counts as sitting on its bound.
 BOUND_TOL = 1e-3
 
@@ -201,6 +209,14 @@ def design_warnings(rec) -> list[str]:
         if not t["laminar"]:
             out.append(f"tube {t['index']}: peak Re = {t['peak_reynolds']:.4g} > {LAMINAR_REYNOLDS_LIMIT:g}; "
                        "the tube law assumes laminar flow (f_D = 64/Re), so the modelled flow there is likely too high")
+    for r in [rec] if "actuators" in rec else rec.get("responses", []):
+        for a in r.get("actuators", []):
+            used = a.get("dV_max_reached", 0.0) / a.get("dV_library_range", np.inf)
+            if used >= RANGE_EDGE:
+                where = f" ({r['label']})" if "label" in r else ""
+                out.append(f"actuator {a['index']}{where} fills to dV = {a['dV_max_reached']:.4g}, {used:.0%} of "
+                           f"the library's range at t = {a['thickness_mm']:.3g} mm: the design rests on the "
+                           "last points of the FE curves there (`make library-report` gives why each ended)")
     bounds = rec.get("optimiser", {}).get("at_bounds", [])
     if bounds:
         out.append("on a bound: " + ", ".join(f"{b['label']} ({b['side']})" for b in bounds)

@@ -173,10 +173,16 @@ def test_warnings_name_fast_tubes_and_variables_on_a_bound():
     rec = {"tubes": [{"index": 1, "peak_reynolds": 4186.0, "laminar": False},
                      {"index": 2, "peak_reynolds": 1292.0, "laminar": True}],
            "optimiser": {"at_bounds": got}}
+    rec["actuators"] = [{"index": 1, "thickness_mm": 4.0, "dV_max_reached": 26.0, "dV_library_range": 26.7},
+                        {"index": 2, "thickness_mm": 2.9, "dV_max_reached": 20.0, "dV_library_range": 31.8}]
     w = design_warnings(rec)
-    assert len(w) == 2 and w[0].startswith("tube 1: peak Re = 4186 > 2300")
-    assert w[1] == "on a bound: a (lower), c (upper); the optimum may lie beyond it (bounds in the target)"
-    assert design_warnings({"tubes": rec["tubes"][1:], "optimiser": {"at_bounds": []}}) == []
+    assert len(w) == 3 and w[0].startswith("tube 1: peak Re = 4186 > 2300")
+    assert w[1].startswith("actuator 1 fills to dV = 26, 97% of the library's range at t = 4 mm")
+    assert w[2] == "on a bound: a (lower), c (upper); the optimum may lie beyond it (bounds in the target)"
+    assert design_warnings({"tubes": rec["tubes"][1:], "actuators": rec["actuators"][1:],
+                            "optimiser": {"at_bounds": []}}) == []
+    two = {"tubes": [], "responses": [{"label": "target 2", "actuators": rec["actuators"]}]}
+    assert design_warnings(two) == [w[1].replace("actuator 1 fills", "actuator 1 (target 2) fills")]
 
 
 def test_multi_objective_sweep_small(tmp_path, library):
