@@ -10,11 +10,11 @@ import the network) on the three validation systems of Fig. 3 with this library.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
-
 
 from .constants import G_PA, V0_M3
 from .features import curve_plateau
@@ -29,6 +29,18 @@ FIG3_PAPER = {"fig3c": "both bend together, to about 40 1/m",
               "fig3e": "both reach about 45 1/m, at different times"}
 
 
+def stop_text(curve) -> str:
+    """A curve's stop reason, telling the solver's deliberate Gent check from a Newton
+    failure near the lock (both are ``gent_limit``): the largest (I1bar-3)/Jm is taken
+    from the solver's message, which gives it in both cases."""
+    msg = str(curve.meta.get("solver_message", ""))
+    m = re.search(r"\(I1bar-3\)/Jm = ([0-9.]+)", msg)
+    if curve.stop_reason != "gent_limit" or m is None:
+        return curve.stop_reason
+    kind = "Newton failed near the lock" if msg.startswith("Newton failed") else "Gent check"
+    return f"gent_limit ({kind}, {m.group(1)})"
+
+
 def validity_table(lib: ActuatorLibrary) -> str:
     """Per thickness: points, valid range, why it ends, plateau pressure, cost."""
     rows = ["| t [mm] | FE points | valid dV range (dv / v0) | dv max [mm^3] | K at end | stop reason "
@@ -40,7 +52,7 @@ def validity_table(lib: ActuatorLibrary) -> str:
         plat = pl.pressure_Pa
         m = c.meta
         rows.append(f"| {c.thickness_m * 1e3:.3f} | {dv.size} | 0 .. {lib.dV_max[i]:.3f} | {dv[-1] * 1e9:.0f} "
-                    f"| {k[-1] / lib.kappa_ref_per_m:.3f} | {c.stop_reason} | {plat / 1e3:.2f} ({plat / G_PA:.3f}; {pl.kind}, dV {pl.volume_change_m3 / V0_M3:.2f}) "
+                    f"| {k[-1] / lib.kappa_ref_per_m:.3f} | {stop_text(c)} | {plat / 1e3:.2f} ({plat / G_PA:.3f}; {pl.kind}, dV {pl.volume_change_m3 / V0_M3:.2f}) "
                     f"| {m.get('n_dofs', '-')} | {m.get('wall_time_s', float('nan')):.0f} |")
     return "\n".join(rows)
 

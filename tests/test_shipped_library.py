@@ -155,3 +155,14 @@ def test_fig3e_both_reach_the_same_curvature_at_different_times(fig3):
     at 2.50 s and 4.41 s (edges library: 23.2 and 23.8 1/m, 2.50 s and 4.44 s)."""
     (k1, k2), (t1, t2) = _kmax(fig3["fig3e"]), _tmax(fig3["fig3e"])
     assert k2 == pytest.approx(k1, rel=0.1) and t2 - t1 > 1.0
+
+
+def test_report_tells_the_gent_check_from_a_newton_failure_near_the_lock():
+    """Both end a curve as `gent_limit`; the report says which, with the fraction reached."""
+    from actuator_fe.library_report import stop_text
+
+    lib = read_library(SHIPPED)
+    texts = {round(c.thickness_m * 1e3, 3): stop_text(c) for c in lib.raw}
+    assert texts[4.0] == "gent_limit (Newton failed near the lock, 0.962)"
+    assert texts[3.643] == "gent_limit (Gent check, 0.9801)"
+    assert texts[1.5] == "curvature_reached"
