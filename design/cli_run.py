@@ -37,6 +37,9 @@ def add_arguments(parser):
     parser.add_argument("--xi-map", choices=("log", "linear"), help="map of xi (or tube length) onto [0, 1]")
     parser.add_argument("--mode", choices=("paper", "physical"),
                         help="paper: optimise constant xi; physical: optimise tube lengths (minor-loss law)")
+    parser.add_argument("--max-reynolds", type=float,
+                        help="a constraint: designs whose tubes' peak Reynolds number exceeds this are "
+                             "infeasible (2300: laminar flow, the range of the tube laws)")
     parser.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
 
 
@@ -61,7 +64,7 @@ def load_problem(args):
     changes = {}
     for key, attr in (("seed", "seed"), ("population", "population"),
                       ("max_generations", "max_generations"), ("restarts", "restarts"),
-                      ("xi_map", "xi_map"), ("mode", "mode")):
+                      ("xi_map", "xi_map"), ("mode", "mode"), ("max_reynolds", "max_reynolds")):
         v = getattr(args, attr, None)
         if v is not None:
             changes[key] = v

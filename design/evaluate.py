@@ -10,7 +10,8 @@ Infeasible candidates get a finite penalty above every feasible value, so that C
 can rank them without crashing: ``Z = Z_bound + violation`` where ``Z_bound`` bounds Z
 over all feasible responses and ``violation`` grows with how badly the candidate fails
 (how early its simulation left the library's range and how strong its pulse was; how far
-below zero a recovered tube length is).
+below zero a recovered tube length is; how far a tube's peak Reynolds number is above the
+target's ``max_reynolds``, where one is given).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from design import lengths as _lengths
 from design.objective import TAU_WEIGHT, objective
 from design.scaling import Block, DesignSpace, VariableMap
 from design.targets import Target, TargetError
+from network.tube_laws import reynolds_number
 
 #: Output grid of the simulations: spacing FINE_STEP on [0, T_input_max + FINE_MARGIN],
 #: where the pulse ends and actuators behind fast tubes turn round within ~1/xi, then
@@ -362,9 +364,18 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
     short = np.maximum(MIN_TUBE_LENGTH_M - L, 0.0) if check else np.zeros_like(L)
     excess = np.where(np.isfinite(short), short, 1e9).sum(axis=1) / _LENGTH_SCALE_M
     v_len = np.where(sim_ok & (excess > 0), 1.0 + excess / (1.0 + excess), 0.0)
+    # A peak Reynolds number above the target's max_reynolds: the further the worse, in [1, 2).
+    re_peak = reynolds_number(peak_flow, cand.radius_m)
+    if tgt.max_reynolds is None:
+        v_re = np.zeros(n)
+    else:
+        over = (np.maximum(np.where(np.isfinite(re_peak), re_peak, np.inf) / tgt.max_reynolds - 1.0, 0.0)
+                .sum(axis=1))
+        over = np.where(np.isfinite(over), over, 1e9)
+        v_re = np.where(sim_ok & (v_len == 0) & (over > 0), 1.0 + over / (1.0 + over), 0.0)
     Z_finite = np.all(np.isfinite(Z_resp), axis=1)
-    feasible = (v_lib == 0) & (v_len == 0) & Z_finite
-    penalty = problem.Z_bound + 1.0 + v_lib + v_len + np.where(Z_finite, 0.0, 3.0)
+    feasible = (v_lib == 0) & (v_len == 0) & (v_re == 0) & Z_finite
+    penalty = problem.Z_bound + 1.0 + v_lib + v_len + v_re + np.where(Z_finite, 0.0, 3.0)
     Z_resp_pen = np.where(feasible[:, None], Z_resp, penalty[:, None])
     Z = np.where(feasible, Z_resp @ w if m > 1 else Z_resp[:, 0], penalty)
     msgs = []
@@ -376,6 +387,9 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
         elif v_len[j] > 0:
             i = int(np.argmin(L[j]))
             msgs.append(f"tube {i + 1} length {L[j, i] * 100:.3g} cm < 0 after the minor-loss correction")
+        elif v_re[j] > 0:
+            i = int(np.nanargmax(re_peak[j]))
+            msgs.append(f"tube {i + 1} peak Re = {re_peak[j, i]:.4g} > max_reynolds = {tgt.max_reynolds:g}")
         else:
             msgs.append("objective not finite")
     return Evaluation(Z=Z, Z_resp=Z_resp_pen, feasible=feasible, terms=terms, simulation_ok=sim_ok,

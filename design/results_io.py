@@ -10,7 +10,8 @@ reproduces the design's response.
 design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
 
 - ``name``, ``target`` (``shipped:<name>`` or a path), ``mode`` ('paper' | 'physical'),
-  ``xi_map``, ``tube_law_optimised``, ``Z``, ``feasible``, ``message``;
+  ``xi_map``, ``tube_law_optimised``, ``max_reynolds`` (the constraint, or null), ``Z``,
+  ``feasible``, ``message``;
 - ``thickness_mm`` (n_act), ``p_input_kPa``, ``t_input_s``, ``P_input`` (p/G),
   ``T_input`` (t/t_max) - for two targets these sit in ``responses[k]`` instead;
 - ``actuators``: per actuator ``target_K``, ``target_T``, ``K_max``, ``T_at_max``,
@@ -130,6 +131,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
         "name": tgt.name, "target": tgt.source or target_source, "mode": tgt.mode,
         "xi_map": tgt.xi_map, "tube_law_optimised": "xi" if tgt.mode == "paper" else tgt.tube_law,
+        "max_reynolds": tgt.max_reynolds,
         "Z": float(ev.Z[0]), "feasible": bool(ev.feasible[0]), "message": ev.messages[0],
         "thickness_mm": (cand.thickness_m[0] * 1e3).tolist(),
         "tubes": tubes,

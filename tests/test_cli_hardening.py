@@ -46,6 +46,9 @@ def _target(tmp_path, text, name="small"):
     ("description = 5\n", "description must be a string"),
     ("tube_radius_mm = 12.0\n", r"tube_radius_mm must be one value in \(0, 10\]"),
     ("[bounds]\nP_input = [6000, 6001]\n", "P_input must lie within"),
+    ("max_reynolds = -1\n", "max_reynolds must be a positive number"),
+    ("max_reynolds = \"laminar\"\n", "max_reynolds must be a positive number"),
+    ("max_reynolds = inf\n", "max_reynolds must be a positive number"),
 ])
 def test_bad_target_values(tmp_path, capsys, library, extra, needle):
     text = (extra + SMALL) if not extra.startswith("[") else SMALL + extra

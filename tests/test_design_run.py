@@ -73,6 +73,30 @@ def test_infeasible_candidates_get_ordered_finite_penalties(interp):
     assert all(m for m, f in zip(ev.messages, ev.feasible) if not f)
 
 
+def test_max_reynolds_makes_fast_tubes_infeasible(interp):
+    """The optional constraint: with max_reynolds, a candidate whose tubes' peak Re exceed
+    it is infeasible (penalised above every feasible Z, with a message naming the tube);
+    the others keep their Z exactly."""
+    from network.tube_laws import reynolds_number
+
+    free = build_problem(load_target("fig5a").replace(mode="physical"), interp)
+    U = np.random.default_rng(1).uniform(size=(60, free.space.n_var))
+    U[:, -2] = np.linspace(0.05, 0.4, 60)  # pulses mostly inside the library's range
+    ev0 = evaluate(free, U)
+    re0 = reynolds_number(ev0.peak_flow_m3_s, 0.381e-3).max(axis=1)
+    limit = float(np.median(re0[ev0.feasible]))
+    ev = evaluate(build_problem(free.target.replace(max_reynolds=limit), interp), U)
+    fast = ev0.feasible & (re0 > limit)
+    assert fast.any() and (ev0.feasible & ~fast).any()
+    assert not ev.feasible[fast].any() and ev.feasible[ev0.feasible & ~fast].all()
+    assert np.array_equal(ev.Z[ev.feasible], ev0.Z[ev.feasible])
+    assert ev.Z[fast].min() > free.Z_bound
+    assert all(f"> max_reynolds = {limit:g}" in ev.messages[j] for j in np.nonzero(fast)[0])
+    # further above the limit (summed over the tubes) ranks worse
+    over = np.maximum(reynolds_number(ev0.peak_flow_m3_s, 0.381e-3) / limit - 1.0, 0.0).sum(axis=1)[fast]
+    assert np.all(np.diff(ev.Z[fast][np.argsort(over)]) > 0)
+
+
 def test_recovery_of_a_random_design(recovery):
     # The designer must find a design at least as good as the one that made the target
     # (within the objective's grid accuracy, 1e-3).
