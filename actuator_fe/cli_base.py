@@ -123,7 +123,7 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         if type(exc).__module__.split(".")[0] in {"actuator_fe", "network", "design"}:
             print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
             return 2
-        raise
+        return _internal_error(prog, args.command, exc)
     except KeyboardInterrupt:
         print(f"{prog} {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -131,7 +131,21 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         if interrupted(exc):  # a Ctrl-C inside a compiled kernel
             print(f"{prog} {args.command}: interrupted", file=sys.stderr)
             return 130
-        raise
+        return _internal_error(prog, args.command, exc)
+
+
+#: Exit status of an unexpected exception: a bug, not bad input (2) or a numerical stop (1).
+INTERNAL_ERROR = 3
+
+
+def _internal_error(prog: str, command: str, exc: BaseException) -> int:
+    """The traceback (for a bug report), then one line saying what it is."""
+    import traceback
+
+    traceback.print_exception(exc, file=sys.stderr)
+    print(f"{prog} {command}: internal error ({type(exc).__name__}: {exc}); this is a bug: "
+          "please report it with the traceback above", file=sys.stderr)
+    return INTERNAL_ERROR
 
 
 def exit_process(rc: int):

@@ -324,3 +324,17 @@ def test_make_library_refuses_to_overwrite_the_shipped_file_with_another_build(s
     assert out.returncode == 2
     assert "give LIBRARY=FILE" in out.stderr and "would overwrite the shipped" in out.stderr
     assert (repo / "library" / "actuators.h5").stat().st_mtime_ns == before
+
+
+def test_a_bug_is_exit_3_with_its_traceback(monkeypatch, capsys):
+    """An unexpected exception is neither a numerical stop (1) nor bad input (2)."""
+    import design.cli_run
+
+    def broken(args):
+        raise RuntimeError("something the code did not expect")
+
+    monkeypatch.setattr(design.cli_run, "run", broken)
+    assert design_main(["run", "fig5a"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "RuntimeError: something the code did not expect" in err
+    assert err.strip().splitlines()[-1].startswith("python -m design run: internal error (RuntimeError")
