@@ -58,6 +58,9 @@ LIBRARY_CHANGES = $(strip $(if $(filter-out library,$(PRESET)),PRESET) $(if $(TH
 library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKNESSES, COUNT, WORKERS, THREADS, SCHEDULER, FIGURES, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
 	@if [ "$(origin LIBRARY)" = file ] && [ -n "$(LIBRARY_CHANGES)" ]; then \
 	  echo "make library: $(LIBRARY_CHANGES) change what is built; give LIBRARY=FILE (the default would overwrite the shipped $(LIBRARY))" >&2; exit 2; fi
+	@if [ -z "$(FIGURES)" ] && [ "$(abspath $(dir $(LIBRARY)))" = "$(abspath library)" ] && \
+	  [ "$(abspath $(LIBRARY))" != "$(abspath library/actuators.h5)" ]; then \
+	  echo "make library: give FIGURES=DIR for $(LIBRARY) (its figures would overwrite the shipped library/figures/)" >&2; exit 2; fi
 	$(PY) -m actuator_fe library --mesh $(PRESET) --out $(LIBRARY) \
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(THREADS),--threads $(THREADS)) \

@@ -37,7 +37,7 @@ def add_arguments(parser):
     parser.add_argument("--xi-map", choices=("log", "linear"), help="map of xi (or tube length) onto [0, 1]")
     parser.add_argument("--mode", choices=("paper", "physical"),
                         help="paper: optimise constant xi; physical: optimise tube lengths (minor-loss law)")
-    parser.add_argument("--max-reynolds", type=float,
+    parser.add_argument("--reynolds-limit", type=float,
                         help="a constraint: designs whose tubes' peak Reynolds number exceeds this are "
                              "infeasible (2300: laminar flow, the range of the tube laws)")
     parser.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
@@ -64,7 +64,7 @@ def load_problem(args):
     changes = {}
     for key, attr in (("seed", "seed"), ("population", "population"),
                       ("max_generations", "max_generations"), ("restarts", "restarts"),
-                      ("xi_map", "xi_map"), ("mode", "mode"), ("max_reynolds", "max_reynolds")):
+                      ("xi_map", "xi_map"), ("mode", "mode"), ("reynolds_limit", "reynolds_limit")):
         v = getattr(args, attr, None)
         if v is not None:
             changes[key] = v
@@ -232,7 +232,7 @@ def _print_summary(rec, out):
     print(f"{rec['name']}: Z = {rec['Z']:.5f}{fine} after {o.get('generations')} generations "
           f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
     if o.get("still_improving"):
-        advice = ("widen the bounds of the variables on a bound (warning below) or raise max_generations"
+        advice = ("see the variables on a bound (warning below), or raise max_generations"
                   if o.get("at_bounds") else "raise max_generations in the target")
         print(f"note: still improving when the budget ran out (best Z fell by {o['recent_gain']:.3g} in the "
               f"last generations); {advice}", file=sys.stderr)

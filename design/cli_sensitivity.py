@@ -81,8 +81,13 @@ def _map(folder, rec, args) -> int:
         raise UsageError(f"{folder / 'design.json'} is not a usable design record ({what})") from None
     if sha != lib_rec.get("sha256"):
         if args.library is None:  # the design's own library was not found: never map another silently
-            raise UsageError(f"the library {lib_path} is not the design's (design.json names "
-                             f"{lib_rec.get('path')!r}, sha256 {str(lib_rec.get('sha256'))[:12]}...): "
+            if not lib_rec.get("sha256"):
+                why = "design.json records no library"
+            elif lib_arg == lib_rec.get("path"):
+                why = "it has changed since the design (checksum)"
+            else:
+                why = f"design.json names {lib_rec.get('path')!r}, which is not there"
+            raise UsageError(f"the library {lib_path} is not the design's ({why}): "
                              "pass --library PATH to map the design on this or another library")
         print(f"warning: library {lib_path} differs from the design's (checksum)", file=sys.stderr)
     p = np.linspace(0.0, args.p_max_kPa, args.n_pressure)
@@ -94,15 +99,27 @@ def _map(folder, rec, args) -> int:
     z_design = rec["responses"][k]["Z"] if two else rec.get("Z")
     title = f"{rec.get('name', folder.name)}" + (f" (target {k + 1})" if two else "") + (
         f": design Z = {z_design:.4f}" if isinstance(z_design, (int, float)) else "")
-    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point, title=title)
+    limit = rec.get("reynolds_limit")
+    limit = float(limit) if isinstance(limit, (int, float)) and not isinstance(limit, bool) else None
+    over = (smap.peak_reynolds > limit) if limit else np.zeros(smap.Z.shape, bool)  # NaN: not over
+    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point, title=title,
+                           over_limit=over if limit else None, reynolds_limit=limit)
     write_json(folder / f"{stem}.json", {
         "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
         "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
+        "peak_reynolds": smap.peak_reynolds, "reynolds_limit": limit,
         "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
         "systems": int(p.size * t.size), "wall_time_s": wall})
-    i, j = np.unravel_index(np.nanargmin(smap.Z), smap.Z.shape)
-    print(f"{p.size * t.size} systems in {wall:.1f} s; {np.count_nonzero(~smap.ok)} left the library's range; "
-          f"smallest Z = {smap.Z[i, j]:.4f} at {p[i]:.4g} kPa, {t[j]:.4g} s (design: {point[0]:.4g} kPa, "
-          f"{point[1]:.4g} s)")
+    admissible = np.where(over, np.nan, smap.Z)
+    counts = f"{np.count_nonzero(~smap.ok)} left the library's range"
+    if limit:
+        counts += f", {np.count_nonzero(over)} exceeded the design's reynolds_limit = {limit:g}"
+    if np.isfinite(admissible).any():
+        i, j = np.unravel_index(np.nanargmin(admissible), admissible.shape)
+        best = f"smallest Z = {admissible[i, j]:.4f} at {p[i]:.4g} kPa, {t[j]:.4g} s"
+    else:
+        best = "no point of the grid stayed in range" + (" and within the limit" if limit else "")
+    print(f"{p.size * t.size} systems in {wall:.1f} s; {counts}; {best} "
+          f"(design: {point[0]:.4g} kPa, {point[1]:.4g} s)")
     print(f"wrote {folder / (stem + '.png')}, {folder / (stem + '.json')}")
     return 0

@@ -11,7 +11,7 @@ can rank them without crashing: ``Z = Z_bound + violation`` where ``Z_bound`` bo
 over all feasible responses and ``violation`` grows with how badly the candidate fails
 (how early its simulation left the library's range and how strong its pulse was; how far
 below zero a recovered tube length is; how far a tube's peak Reynolds number is above the
-target's ``max_reynolds``, where one is given).
+target's ``reynolds_limit``, where one is given).
 """
 
 from __future__ import annotations
@@ -364,14 +364,13 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
     short = np.maximum(MIN_TUBE_LENGTH_M - L, 0.0) if check else np.zeros_like(L)
     excess = np.where(np.isfinite(short), short, 1e9).sum(axis=1) / _LENGTH_SCALE_M
     v_len = np.where(sim_ok & (excess > 0), 1.0 + excess / (1.0 + excess), 0.0)
-    # A peak Reynolds number above the target's max_reynolds: the further the worse, in [1, 2).
+    # A peak Reynolds number above the target's reynolds_limit: the further the worse, in
+    # [1, 2). (peak_flow is finite: non-finite flows, of stopped systems, count as 0.)
     re_peak = reynolds_number(peak_flow, cand.radius_m)
-    if tgt.max_reynolds is None:
+    if tgt.reynolds_limit is None:
         v_re = np.zeros(n)
     else:
-        over = (np.maximum(np.where(np.isfinite(re_peak), re_peak, np.inf) / tgt.max_reynolds - 1.0, 0.0)
-                .sum(axis=1))
-        over = np.where(np.isfinite(over), over, 1e9)
+        over = np.maximum(re_peak / tgt.reynolds_limit - 1.0, 0.0).sum(axis=1)
         v_re = np.where(sim_ok & (v_len == 0) & (over > 0), 1.0 + over / (1.0 + over), 0.0)
     Z_finite = np.all(np.isfinite(Z_resp), axis=1)
     feasible = (v_lib == 0) & (v_len == 0) & (v_re == 0) & Z_finite
@@ -388,8 +387,8 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
             i = int(np.argmin(L[j]))
             msgs.append(f"tube {i + 1} length {L[j, i] * 100:.3g} cm < 0 after the minor-loss correction")
         elif v_re[j] > 0:
-            i = int(np.nanargmax(re_peak[j]))
-            msgs.append(f"tube {i + 1} peak Re = {re_peak[j, i]:.4g} > max_reynolds = {tgt.max_reynolds:g}")
+            i = int(np.argmax(re_peak[j]))
+            msgs.append(f"tube {i + 1} peak Re = {re_peak[j, i]:.4g} > reynolds_limit = {tgt.reynolds_limit:g}")
         else:
             msgs.append("objective not finite")
     return Evaluation(Z=Z, Z_resp=Z_resp_pen, feasible=feasible, terms=terms, simulation_ok=sim_ok,

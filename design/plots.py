@@ -75,12 +75,12 @@ def plot_response(T, K, K_target, T_target, *, ax=None, title="", dashed=None, p
     sec = ax.secondary_xaxis("top", functions=(lambda x: x * T_MAX_S, lambda x: x / T_MAX_S))
     sec.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    if K.shape[1] <= LEGEND_MAX_ACTUATORS:
-        ax.legend(fontsize=8, loc="upper right")
+    if K.shape[1] <= LEGEND_MAX_ACTUATORS:  # beside the axes: inside, it hid late targets
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     else:  # forty entries hide the curves: the colour scale names the actuators instead
         handles, names = ax.get_legend_handles_labels()
         keep = [i for i, n in enumerate(names) if not n.startswith("actuator ")]
-        ax.legend([handles[i] for i in keep], [names[i] for i in keep], fontsize=8, loc="upper right")
+        ax.legend([handles[i] for i in keep], [names[i] for i in keep], fontsize=8, loc="best")
         mappable = plt.cm.ScalarMappable(cmap=plt.cm.viridis,
                                          norm=plt.Normalize(1, 1 + (K.shape[1] - 1) / RAMP_TOP))
         bar = plt.colorbar(mappable, ax=ax, pad=0.12, boundaries=np.arange(0.5, K.shape[1] + 1))
@@ -95,7 +95,7 @@ def save_response(path, design_panels):
     """One panel per response: list of dicts with T, K, K_target, T_target, title, dashed."""
     plt = _plt()
     n = len(design_panels)
-    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(8.2 * n, 4.4), squeeze=False)
     for ax, panel in zip(axes[0], design_panels):
         plot_response(ax=ax, **panel)
     fig.tight_layout()
@@ -146,14 +146,16 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     starts = g[1:][np.diff(run) != 0] if run.size == g.size else []
     for s0 in starts:
         ax.axvline(s0, color="0.5", ls=":", lw=1)
-    restarts = "dotted: CMA-ES restarts; " if len(starts) else ""
-    ax.set_title(f"{restarts}below: each variable's mean +- std in the unit cube, "
-                 "titled with the design's value", fontsize=9)
+    restarts = "dotted: CMA-ES restarts" if len(starts) else ""
+    ax.set_title(restarts if compact else "; ".join(
+        x for x in (restarts, "below: each variable's mean +- std in the unit cube, titled with the "
+                              "design's value") if x), fontsize=9)
     if compact:  # one panel per variable would be a poster: every variable in two panels
         a_mean, a_std = fig.add_subplot(2, 2, 3), fig.add_subplot(2, 2, 4)
         for j, colour in enumerate(ramp_colours(n_var)):
             a_mean.plot(g, mean[:, j], color=colour, lw=0.8)
             a_std.semilogy(g, std[:, j], color=colour, lw=0.8)
+        _plain_log_ticks(a_std, std)
         a_mean.set_ylim(-0.05, 1.05)
         a_mean.set_ylabel("mean (unit cube)")
         a_std.set_ylabel("standard deviation")
@@ -165,7 +167,6 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
             a.grid(alpha=0.3, which="both")
             for s0 in starts:
                 a.axvline(s0, color="0.5", ls=":", lw=0.8)
-        ax.set_title("dotted: CMA-ES restarts" if len(starts) else "", fontsize=9)
     for j in range(0 if compact else n_var):
         a = fig.add_subplot(rows, cols, cols + j + 1)
         a.plot(g, mean[:, j], color="C2", lw=1.2)
@@ -180,6 +181,10 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
             a.set_ylabel("unit cube", fontsize=8)
         a.tick_params(labelsize=7)
         a.grid(alpha=0.3)
+    from matplotlib.ticker import MaxNLocator
+
+    for a in fig.axes:  # generations are whole numbers, also on short runs
+        a.xaxis.set_major_locator(MaxNLocator(integer=True))
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)
@@ -237,7 +242,8 @@ def save_pareto(path, *args, **kw):
     return _save_single(path, plot_pareto, (5.8, 4.6), *args, **kw)
 
 
-def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None, title=""):
+def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None, title="", over_limit=None,
+                     reynolds_limit=None):
     """Z over input pressure and duration (the paper's Fig. S17a).
 
     Parameters
@@ -248,6 +254,8 @@ def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None, title=""):
         NaN where the simulation left the library's range (drawn hatched grey).
     design_point : (float, float), optional
         (p_input_kPa, t_input_s) of the design.
+    over_limit : ndarray of bool, shape (n_p, n_t), optional
+        Points whose peak Reynolds number exceeds the design's ``reynolds_limit`` (hatched).
     """
     plt = _plt()
     if ax is None:
@@ -258,14 +266,23 @@ def plot_sensitivity(p_kPa, t_s, Z, *, design_point=None, ax=None, title=""):
     if np.isfinite(Zm).sum() > 4:
         ax.contour(t_s, p_kPa, Zm, levels=10, colors="w", linewidths=0.5)
     plt.colorbar(mesh, ax=ax, label="Z")
+    notes = ["grey: left the library's range"]
+    if over_limit is not None and np.any(over_limit):
+        ax.contourf(t_s, p_kPa, np.asarray(over_limit, float), levels=[0.5, 1.5], colors="none",
+                    hatches=["////"])
+        notes.append(f"hatched: peak Re > {reynolds_limit:g}")
+    t_lo, t_hi, p_lo, p_hi = float(np.min(t_s)), float(np.max(t_s)), float(np.min(p_kPa)), float(np.max(p_kPa))
     if design_point is not None:
         ax.plot(design_point[1], design_point[0], "*", ms=16, mfc="red", mec="k", label="design")
         ax.legend(fontsize=8, loc="upper right")
+        # the design stays in view when the grid does not reach it
+        t_lo, t_hi = min(t_lo, design_point[1]), max(t_hi, design_point[1])
+        p_lo, p_hi = min(p_lo, design_point[0]), max(p_hi, design_point[0])
     ax.set_xlabel("t_input [s]")
     ax.set_ylabel("p_input [kPa]")
-    ax.set_xlim(float(np.min(t_s)), float(np.max(t_s)))
-    ax.set_ylim(float(np.min(p_kPa)), float(np.max(p_kPa)))
-    ax.set_title((f"{title}\n" if title else "") + "grey: left the library's range", fontsize=8)
+    ax.set_xlim(t_lo, t_hi)
+    ax.set_ylim(p_lo, p_hi)
+    ax.set_title((f"{title}\n" if title else "") + "; ".join(notes), fontsize=8)
     return ax
 
 

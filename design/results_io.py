@@ -10,7 +10,7 @@ reproduces the design's response.
 design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
 
 - ``name``, ``target`` (``shipped:<name>`` or a path), ``mode`` ('paper' | 'physical'),
-  ``xi_map``, ``tube_law_optimised``, ``max_reynolds`` (the constraint, or null), ``Z``,
+  ``xi_map``, ``tube_law_optimised``, ``reynolds_limit`` (the constraint, or null), ``Z``,
   ``feasible``, ``message``;
 - ``thickness_mm`` (n_act), ``p_input_kPa``, ``t_input_s``, ``P_input`` (p/G),
   ``T_input`` (t/t_max) - for two targets these sit in ``responses[k]`` instead;
@@ -131,7 +131,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
         "name": tgt.name, "target": tgt.source or target_source, "mode": tgt.mode,
         "xi_map": tgt.xi_map, "tube_law_optimised": "xi" if tgt.mode == "paper" else tgt.tube_law,
-        "max_reynolds": tgt.max_reynolds,
+        "reynolds_limit": tgt.reynolds_limit,
         "Z": float(ev.Z[0]), "feasible": bool(ev.feasible[0]), "message": ev.messages[0],
         "thickness_mm": (cand.thickness_m[0] * 1e3).tolist(),
         "tubes": tubes,
@@ -204,8 +204,9 @@ def at_bounds(x_unit, labels) -> list[dict]:
 
 def design_warnings(rec) -> list[str]:
     """What a user should know before trusting a design record, one sentence each: tubes
-    whose peak flow is beyond the laminar range the tube laws assume (f_D = 64/Re), and
-    variables that ended on a bound (the optimum may lie beyond it)."""
+    whose peak flow is beyond the laminar range the tube laws assume (f_D = 64/Re),
+    actuators filled to `RANGE_EDGE` of the library's range at their thickness, and
+    variables that ended on a bound."""
     out = []
     for t in rec["tubes"]:
         if not t["laminar"]:
@@ -222,7 +223,8 @@ def design_warnings(rec) -> list[str]:
     bounds = rec.get("optimiser", {}).get("at_bounds", [])
     if bounds:
         out.append("on a bound: " + ", ".join(f"{b['label']} ({b['side']})" for b in bounds)
-                   + "; the optimum may lie beyond it (bounds in the target)")
+                   + "; the optimum may lie beyond it: widen the target's [bounds] where the physics "
+                   "allows (not P_input or T_input below 0, nor thicknesses beyond the library's)")
     return out
 
 

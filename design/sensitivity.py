@@ -13,10 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from actuator_fe.constants import G_PA
+from design import lengths as _lengths
 from design.evaluate import Candidates, Problem, build_problem, output_times, simulate
 from design.objective import objective
 from design.targets import ResponseTarget, Target, actuator_names
 from network.fluid import T_MAX_S
+from network.tube_laws import reynolds_number
 
 #: The paper's ranges (Fig. S17a).
 PRESSURE_RANGE_KPA = (0.0, 320.0)
@@ -36,6 +38,9 @@ class SensitivityMap:
     ok : ndarray of bool, shape (n_p, n_t)
     d_max : ndarray, shape (n_p, n_t)
         Largest d_i at each point.
+    peak_reynolds : ndarray, shape (n_p, n_t)
+        Largest peak Reynolds number over the tubes at each point (NaN where the
+        simulation failed).
     """
 
     p_kPa: np.ndarray
@@ -43,6 +48,7 @@ class SensitivityMap:
     Z: np.ndarray
     ok: np.ndarray
     d_max: np.ndarray
+    peak_reynolds: np.ndarray
 
 
 def design_from_record(rec: dict, interpolator, *, response: int = 0) -> tuple[Problem, Candidates]:
@@ -98,7 +104,7 @@ def sensitivity_map(problem: Problem, cand: Candidates, p_kPa, t_s, *, chunk: in
     P, T = PP.ravel(), TT.ravel()
     r = problem.target.responses[0]
     T_out = output_times(float(T.max()))
-    Z, ok, dmax = (np.empty(P.size) for _ in range(3))
+    Z, ok, dmax, re_max = (np.empty(P.size) for _ in range(4))
     ok = ok.astype(bool)
     for s in range(0, P.size, chunk):
         sl = slice(s, min(P.size, s + chunk))
@@ -111,6 +117,8 @@ def sensitivity_map(problem: Problem, cand: Candidates, p_kPa, t_s, *, chunk: in
         ok[sl] = resp.ok
         Z[sl] = np.where(resp.ok, terms.Z, np.nan)
         dmax[sl] = np.where(resp.ok, terms.d.max(axis=1), np.nan)
+        re = reynolds_number(_lengths.peak_flow_m3_s(np.asarray(resp.Q)), c.radius_m).max(axis=1)
+        re_max[sl] = np.where(resp.ok, re, np.nan)
     shape = PP.shape
     return SensitivityMap(p_kPa=p_kPa, t_s=t_s, Z=Z.reshape(shape), ok=ok.reshape(shape),
-                          d_max=dmax.reshape(shape))
+                          d_max=dmax.reshape(shape), peak_reynolds=re_max.reshape(shape))

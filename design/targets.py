@@ -19,7 +19,7 @@ search settings. One response per file, or two for the multi-objective problem::
     mode = "paper"            # or "physical": the variables are tube lengths
     tube_law = "minor-loss"   # physical law ("minor-loss", "minor-loss-printed" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
-    max_reynolds = 2300       # candidates whose tubes' peak Re exceed this are infeasible
+    reynolds_limit = 2300       # candidates whose tubes' peak Re exceed this are infeasible
     topology = "chain"        # or, per actuator, the node its tube comes from (a tree):
                               # ["source", "a1", "a2", "source", "a4", "a5"]
     xi_map = "log"            # or "linear" (the paper's)
@@ -97,7 +97,7 @@ DEFAULT_ALPHAS = tuple(np.round(np.linspace(0.0, 1.0, 11), 10))
 _TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max",
              "responses", "alpha", "seed", "population", "max_generations", "sigma0", "restarts",
              "diagonal_generations",
-             "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology", "max_reynolds"}
+             "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology", "reynolds_limit"}
 _RESPONSE_KEYS = {"name", "K_max", "T_max"}
 _BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
 #: Widest bounds accepted for the tube variables: 1 km of tube, xi up to 1e9 (beyond,
@@ -192,7 +192,7 @@ class Target:
         Map of xi (paper mode) or tube length (physical mode) onto [0, 1].
     bounds : dict
         Variable name -> (lower, upper), see `_DEFAULT_BOUNDS`.
-    max_reynolds : float or None
+    reynolds_limit : float or None
         A constraint: candidates whose peak Reynolds number in any tube exceeds it are
         infeasible (2300 keeps every tube in the laminar range of the tube laws); None
         (default): no constraint, the paper's problem.
@@ -216,7 +216,7 @@ class Target:
     topology: tuple[str, ...] = ()
     xi_map: str = "log"
     bounds: dict = field(default_factory=lambda: dict(_DEFAULT_BOUNDS))
-    max_reynolds: float | None = None
+    reynolds_limit: float | None = None
     source: str = ""
 
     def __post_init__(self):
@@ -265,9 +265,11 @@ class Target:
             raise TargetError(f"tube_law must be one of {PHYSICAL_LAWS}, got {self.tube_law!r}")
         if self.xi_map not in MAP_KINDS:
             raise TargetError(f"xi_map must be one of {MAP_KINDS}, got {self.xi_map!r}")
-        r_max = self.max_reynolds
-        if r_max is not None and not (_is_number(r_max) and math.isfinite(r_max) and r_max > 0):
-            raise TargetError(f"max_reynolds must be a positive number, got {r_max!r}")
+        r_max = self.reynolds_limit
+        if r_max is not None:
+            if not (_is_number(r_max) and math.isfinite(r_max) and r_max > 0):
+                raise TargetError(f"reynolds_limit must be a positive number, got {r_max!r}")
+            object.__setattr__(self, "reynolds_limit", float(r_max))  # 2300 and 2300.0: one key
         r = np.atleast_1d(np.asarray(self.tube_radius_mm, dtype=float))
         if r.size == 1:
             r = np.full(n, r[0])
@@ -488,7 +490,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         raise TargetError("missing thickness_mm (or thickness = \"free\")")
     kwargs = {}
     for key in ("seed", "population", "max_generations", "restarts", "diagonal_generations", "sigma0", "mode",
-                "tube_law", "xi_map", "max_reynolds"):
+                "tube_law", "xi_map", "reynolds_limit"):
         if key in data:
             kwargs[key] = data[key]
     if "tube_radius_mm" in data:

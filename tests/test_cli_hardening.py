@@ -46,9 +46,9 @@ def _target(tmp_path, text, name="small"):
     ("description = 5\n", "description must be a string"),
     ("tube_radius_mm = 12.0\n", r"tube_radius_mm must be one value in \(0, 10\]"),
     ("[bounds]\nP_input = [6000, 6001]\n", "P_input must lie within"),
-    ("max_reynolds = -1\n", "max_reynolds must be a positive number"),
-    ("max_reynolds = \"laminar\"\n", "max_reynolds must be a positive number"),
-    ("max_reynolds = inf\n", "max_reynolds must be a positive number"),
+    ("reynolds_limit = -1\n", "reynolds_limit must be a positive number"),
+    ("reynolds_limit = \"laminar\"\n", "reynolds_limit must be a positive number"),
+    ("reynolds_limit = inf\n", "reynolds_limit must be a positive number"),
 ])
 def test_bad_target_values(tmp_path, capsys, library, extra, needle):
     text = (extra + SMALL) if not extra.startswith("[") else SMALL + extra
@@ -310,19 +310,29 @@ def test_no_out_folder_for_a_thickness_outside_the_library(tmp_path, capsys, lib
 
 
 @pytest.mark.skipif(__import__("shutil").which("make") is None, reason="needs make")
-@pytest.mark.parametrize("settings", [["PRESET=coarse", "COUNT=2"], ["MAX_DV=5"]])
-def test_make_library_refuses_to_overwrite_the_shipped_file_with_another_build(settings):
+@pytest.mark.parametrize("settings, needle", [
+    (["PRESET=coarse", "COUNT=2"], "give LIBRARY=FILE"),
+    (["MAX_DV=5"], "give LIBRARY=FILE"),
+    (["COUNT=22", "LIBRARY=library/actuators-22.h5"], "give FIGURES=DIR"),
+])
+def test_make_library_refuses_to_overwrite_the_shipped_files_with_another_build(settings, needle):
     """A trial build (another preset, count or solver setting) without LIBRARY= would have
-    replaced library/actuators.h5, which every design reads; make stops before building."""
+    replaced library/actuators.h5, which every design reads, and another file in library/
+    without FIGURES= the shipped figures; make stops before building."""
+    import os
     import subprocess
 
     repo = Path(__file__).resolve().parent.parent
     before = (repo / "library" / "actuators.h5").stat().st_mtime_ns
+    # make's variables of the calling environment (make test LIBRARY=..., MAKEFLAGS) stay out
+    guarded = {"LIBRARY", "FIGURES", "MAKEFLAGS", "MFLAGS", "MAKELEVEL", "PRESET", "THICKNESSES", "COUNT",
+               "MAX_DV", "GENT_STOP", "RESCUE_GENT", "INERTIA", "SNAP", "RETRY", "PRECISION", "REPRODUCIBLE"}
+    env = {k: v for k, v in os.environ.items() if k not in guarded}
     # PY=false: should the guard fail, the build command fails at once instead of building
     out = subprocess.run(["make", "-s", "-o", ".venv/.installed", "PY=false", "library", *settings], cwd=repo,
-                         capture_output=True, text=True, timeout=60)
+                         env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
-    assert "give LIBRARY=FILE" in out.stderr and "would overwrite the shipped" in out.stderr
+    assert needle in out.stderr and "overwrite the shipped" in out.stderr
     assert (repo / "library" / "actuators.h5").stat().st_mtime_ns == before
 
 

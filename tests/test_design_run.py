@@ -73,8 +73,8 @@ def test_infeasible_candidates_get_ordered_finite_penalties(interp):
     assert all(m for m, f in zip(ev.messages, ev.feasible) if not f)
 
 
-def test_max_reynolds_makes_fast_tubes_infeasible(interp):
-    """The optional constraint: with max_reynolds, a candidate whose tubes' peak Re exceed
+def test_reynolds_limit_makes_fast_tubes_infeasible(interp):
+    """The optional constraint: with reynolds_limit, a candidate whose tubes' peak Re exceed
     it is infeasible (penalised above every feasible Z, with a message naming the tube);
     the others keep their Z exactly."""
     from network.tube_laws import reynolds_number
@@ -85,13 +85,13 @@ def test_max_reynolds_makes_fast_tubes_infeasible(interp):
     ev0 = evaluate(free, U)
     re0 = reynolds_number(ev0.peak_flow_m3_s, 0.381e-3).max(axis=1)
     limit = float(np.median(re0[ev0.feasible]))
-    ev = evaluate(build_problem(free.target.replace(max_reynolds=limit), interp), U)
+    ev = evaluate(build_problem(free.target.replace(reynolds_limit=limit), interp), U)
     fast = ev0.feasible & (re0 > limit)
     assert fast.any() and (ev0.feasible & ~fast).any()
     assert not ev.feasible[fast].any() and ev.feasible[ev0.feasible & ~fast].all()
     assert np.array_equal(ev.Z[ev.feasible], ev0.Z[ev.feasible])
     assert ev.Z[fast].min() > free.Z_bound
-    assert all(f"> max_reynolds = {limit:g}" in ev.messages[j] for j in np.nonzero(fast)[0])
+    assert all(f"> reynolds_limit = {limit:g}" in ev.messages[j] for j in np.nonzero(fast)[0])
     # further above the limit (summed over the tubes) ranks worse
     over = np.maximum(reynolds_number(ev0.peak_flow_m3_s, 0.381e-3) / limit - 1.0, 0.0).sum(axis=1)[fast]
     assert np.all(np.diff(ev.Z[fast][np.argsort(over)]) > 0)
@@ -189,6 +189,38 @@ def test_sensitivity_refuses_a_library_that_is_not_the_designs(tmp_path, library
     assert main(["sensitivity", str(out), "--library", str(library), *grid]) == 0
 
 
+def test_sensitivity_keeps_to_the_designs_reynolds_limit(tmp_path, library, capsys):
+    """Grid points whose peak Re exceed the design's reynolds_limit are marked, and the
+    smallest Z is taken over the others."""
+    from design.__main__ import main
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\n'
+                      'T_max = [0.12, 0.14]\npopulation = 8\nmax_generations = 2\nseed = 3\n')
+    out = tmp_path / "res"
+    main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet"])
+    grid = ["--n-pressure", "6", "--n-duration", "4", "--p-max-kPa", "8", "--t-max-s", "1.5"]
+    assert main(["sensitivity", str(out), *grid]) == 0
+    free = json.loads((out / "sensitivity.json").read_text())
+    assert free["reynolds_limit"] is None
+    re = np.array(free["peak_reynolds"], dtype=float)
+    limit = float(np.nanmedian(re))
+    rec = json.loads((out / "design.json").read_text())
+    rec["reynolds_limit"] = limit  # as if the run had been constrained so
+    (out / "design.json").write_text(json.dumps(rec))
+    capsys.readouterr()
+    assert main(["sensitivity", str(out), *grid]) == 0
+    printed = capsys.readouterr().out
+    smap = json.loads((out / "sensitivity.json").read_text())
+    Z = np.array(smap["Z"], dtype=float)
+    over = re > limit
+    assert smap["reynolds_limit"] == limit and over.any() and (re <= limit).any()
+    assert np.array_equal(np.array(smap["peak_reynolds"], dtype=float), re, equal_nan=True)
+    assert f"{np.count_nonzero(over)} exceeded the design's reynolds_limit = {limit:g}" in printed
+    assert f"smallest Z = {np.nanmin(np.where(over, np.nan, Z)):.4f}" in printed
+    assert np.nanmin(np.where(over, np.nan, Z)) >= np.nanmin(Z)
+
+
 def test_warnings_name_fast_tubes_and_variables_on_a_bound():
     from design.results_io import at_bounds
 
@@ -202,7 +234,7 @@ def test_warnings_name_fast_tubes_and_variables_on_a_bound():
     w = design_warnings(rec)
     assert len(w) == 3 and w[0].startswith("tube 1: peak Re = 4186 > 2300")
     assert w[1].startswith("actuator 1 fills to dV = 26, 97% of the library's range at t = 4 mm")
-    assert w[2] == "on a bound: a (lower), c (upper); the optimum may lie beyond it (bounds in the target)"
+    assert w[2].startswith("on a bound: a (lower), c (upper); the optimum may lie beyond it: widen")
     assert design_warnings({"tubes": rec["tubes"][1:], "actuators": rec["actuators"][1:],
                             "optimiser": {"at_bounds": []}}) == []
     two = {"tubes": [], "responses": [{"label": "target 2", "actuators": rec["actuators"]}]}
