@@ -117,13 +117,13 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         xi = _lengths.xi_at_flow(L, radius, peak, law=tgt.tube_law)
     tubes = []
     for e in range(top.n_tube):
+        re = float(reynolds_number(peak[e], radius[e]))
         tubes.append({
             "index": e + 1, "from": names[top.tube_from[e] + 1], "to": names[top.tube_to[e] + 1],
             "xi": float(xi[e]), "length_cm": float(L[e] * 100), "radius_mm": float(radius[e] * 1e3),
-            "peak_flow_mL_s": float(peak[e] * 1e6),
-            "peak_reynolds": float(reynolds_number(peak[e], radius[e])),
+            "peak_flow_mL_s": float(peak[e] * 1e6), "peak_reynolds": re,
+            "laminar": not re > LAMINAR_REYNOLDS_LIMIT,  # NaN (no radius): laminar, as the network says
         })
-        tubes[-1]["laminar"] = not tubes[-1]["peak_reynolds"] > LAMINAR_REYNOLDS_LIMIT
     pulses = [{"P_input": float(cand.P_input[0, k]), "T_input": float(cand.T_input[0, k]),
                "p_input_kPa": float(cand.P_input[0, k] * G_PA / 1e3),
                "t_input_s": float(cand.T_input[0, k] * T_MAX_S)} for k in range(p.n_resp)]
