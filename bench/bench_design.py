@@ -34,6 +34,7 @@ def main(argv=None) -> int:
     from design.evaluate import build_problem
     from design.solve import settings_for, solve
     from design.targets import load_target
+    from network.tube_laws import reynolds_number
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--library")
@@ -45,6 +46,8 @@ def main(argv=None) -> int:
     ap.add_argument("--population", type=int, default=None)
     ap.add_argument("--max-generations", type=int, default=None)
     ap.add_argument("--restarts", type=int, default=None)
+    ap.add_argument("--reynolds-limit", type=float, default=None,
+                    help="the targets' constraint on every tube's peak Reynolds number (e.g. 2300)")
     from network.tube_laws import PHYSICAL_LAWS
 
     ap.add_argument("--tube-law", default=None, choices=PHYSICAL_LAWS,
@@ -73,7 +76,7 @@ def main(argv=None) -> int:
         pass
     print("wall_s/cpu_s: whole run; conv_*: up to the first generation within 1 % of the final Z")
     print(f"{'target':7s} {'mode/map':8s} {'seed':>4s} {'wall_s':>7s} {'cpu_s':>6s} {'conv_wall':>9s} "
-          f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s}  d_i")
+          f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s} {'max_Re':>6s}  d_i")
     rows = []
     for name in args.targets:
         base = load_target(name)
@@ -88,17 +91,20 @@ def main(argv=None) -> int:
                     changes["max_generations"] = args.max_generations
                 if args.restarts is not None:
                     changes["restarts"] = args.restarts
+                if args.reynolds_limit is not None:
+                    changes["reynolds_limit"] = args.reynolds_limit
                 problem = build_problem(base.replace(**changes), interp)
                 t0 = time.perf_counter()
                 d = solve(problem, settings_for(problem))
                 wall = time.perf_counter() - t0
                 o = d.optimisation
                 di = d.evaluation.terms[0].d[0]
+                max_re = float(np.max(reynolds_number(d.evaluation.peak_flow_m3_s[0], d.candidate.radius_m[0])))
                 label = f"{mode[:4]}/{xi_map[:3]}"
                 rows.append((name, label, seed, wall, o, d.evaluation.Z[0], di))
                 print(f"{name:7s} {label:8s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
                       f"{o.converged_cpu_s:8.1f} {o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
-                      f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f}  "
+                      f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f} {max_re:6.0f}  "
                       + " ".join(f"{v:.3f}" for v in di), flush=True)
     if len(rows) > 1:
         print("\nmeans over seeds:")
@@ -126,6 +132,7 @@ def _paper_designs(interp, names, tube_law=None):
     from design.evaluate import build_problem
     from design.solve import analyse
     from design.targets import load_target
+    from network.tube_laws import reynolds_number
     from network.fluid import T_MAX_S
 
     rows = [n for n in names if n in PAPER_DESIGNS]
@@ -141,8 +148,10 @@ def _paper_designs(interp, names, tube_law=None):
         d = analyse(problem, x)
         ev = d.evaluation
         msg = "" if ev.feasible[0] else f"  ({ev.messages[0]})"
+        re = reynolds_number(ev.peak_flow_m3_s[0], d.candidate.radius_m[0])
         print(f"  {name}: L = {L_cm} cm, {p_kPa} kPa for {t_s} s: Z = {ev.Z[0]:.4f}, d_i = "
-              + " ".join(f"{v:.3f}" for v in ev.terms[0].d[0]) + msg)
+              + " ".join(f"{v:.3f}" for v in ev.terms[0].d[0]) + ", peak Re " + " ".join(f"{v:.0f}" for v in re)
+              + msg)
 
 
 def _recovery(interp, args):
