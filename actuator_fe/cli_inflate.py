@@ -186,17 +186,12 @@ def _write_outputs(out: Path, result, tagged, args) -> None:
            "timings": result.timings, "settings": result.settings, "mesh_meta": meta,
            "curves": {k: np.asarray(v).tolist() for k, v in cols.items()}}
     write_text_atomic(out / "curves.json", json.dumps(doc, indent=1, default=float))
+    from actuator_fe.library import describe_stop
     from actuator_fe.plot_curves import save_curves_png
 
     save_curves_png(out / "curves.png", dv / V0_M3, P, K,
-                    title=f"t = {args.thickness:g} mm, mesh {args.mesh}; stop: {_stop_words(result)}")
-
-
-def _stop_words(result) -> str:
-    """The stop reason in words; a Newton failure near the lock is told from the Gent check."""
-    if result.stop_reason == "gent_limit" and result.message.startswith("Newton failed"):
-        return "Newton failed near the Gent lock"
-    return str(result.stop_reason).replace("_", " ")
+                    title=f"t = {args.thickness:g} mm, mesh {args.mesh}; stop: "
+                          f"{describe_stop(str(result.stop_reason), result.message).replace('_', ' ')}")
 
 
 def _vtu_writer(folder: Path, tagged):

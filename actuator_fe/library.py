@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import re
 import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -105,6 +106,17 @@ class RawCurve:
         _, p, _ = self.valid_points()
         inner = np.nonzero((p[1:-1] >= p[:-2]) & (p[1:-1] > p[2:]))[0]
         return float(p[inner[0] + 1]) if inner.size else float("nan")
+
+
+def describe_stop(stop_reason: str, message: str) -> str:
+    """A curve's stop reason for a reader. ``gent_limit`` covers both the solver's
+    deliberate Gent check and a Newton failure near the lock; the solver's message tells
+    them apart and gives the largest (I1bar-3)/Jm reached, which is added."""
+    m = re.search(r"\(I1bar-3\)/Jm = ([0-9.]+)", message)
+    if stop_reason != "gent_limit" or m is None:
+        return stop_reason
+    kind = "Newton failed near the lock" if message.startswith("Newton failed") else "Gent check"
+    return f"gent_limit ({kind}, {m.group(1)})"
 
 
 @dataclass(frozen=True, kw_only=True)

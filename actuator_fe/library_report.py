@@ -10,7 +10,6 @@ import the network) on the three validation systems of Fig. 3 with this library.
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 import tempfile
@@ -18,7 +17,7 @@ from pathlib import Path
 
 from .constants import G_PA, V0_M3
 from .features import curve_plateau
-from .library import ActuatorLibrary, LibraryFormatError, read_library
+from .library import ActuatorLibrary, LibraryFormatError, describe_stop, read_library
 from .loo import format_table, leave_one_out, subset_study
 
 #: The validation systems of Fig. 3 (SPEC.md section 7) shipped with the network.
@@ -30,15 +29,8 @@ FIG3_PAPER = {"fig3c": "both bend together, to about 40 1/m",
 
 
 def stop_text(curve) -> str:
-    """A curve's stop reason, telling the solver's deliberate Gent check from a Newton
-    failure near the lock (both are ``gent_limit``): the largest (I1bar-3)/Jm is taken
-    from the solver's message, which gives it in both cases."""
-    msg = str(curve.meta.get("solver_message", ""))
-    m = re.search(r"\(I1bar-3\)/Jm = ([0-9.]+)", msg)
-    if curve.stop_reason != "gent_limit" or m is None:
-        return curve.stop_reason
-    kind = "Newton failed near the lock" if msg.startswith("Newton failed") else "Gent check"
-    return f"gent_limit ({kind}, {m.group(1)})"
+    """A raw curve's stop reason in the report's words (`describe_stop`)."""
+    return describe_stop(curve.stop_reason, str(curve.meta.get("solver_message", "")))
 
 
 def validity_table(lib: ActuatorLibrary) -> str:

@@ -34,7 +34,6 @@ def main(argv=None) -> int:
     from design.evaluate import build_problem
     from design.solve import settings_for, solve
     from design.targets import load_target
-    from network.tube_laws import reynolds_number
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--library")
@@ -99,7 +98,7 @@ def main(argv=None) -> int:
                 wall = time.perf_counter() - t0
                 o = d.optimisation
                 di = d.evaluation.terms[0].d[0]
-                max_re = float(np.max(reynolds_number(d.evaluation.peak_flow_m3_s[0], d.candidate.radius_m[0])))
+                max_re = float(np.max(d.evaluation.peak_reynolds[0]))
                 label = f"{mode[:4]}/{xi_map[:3]}"
                 rows.append((name, label, seed, wall, o, d.evaluation.Z[0], di))
                 print(f"{name:7s} {label:8s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
@@ -132,7 +131,6 @@ def _paper_designs(interp, names, tube_law=None):
     from design.evaluate import build_problem
     from design.solve import analyse
     from design.targets import load_target
-    from network.tube_laws import reynolds_number
     from network.fluid import T_MAX_S
 
     rows = [n for n in names if n in PAPER_DESIGNS]
@@ -148,7 +146,7 @@ def _paper_designs(interp, names, tube_law=None):
         d = analyse(problem, x)
         ev = d.evaluation
         msg = "" if ev.feasible[0] else f"  ({ev.messages[0]})"
-        re = reynolds_number(ev.peak_flow_m3_s[0], d.candidate.radius_m[0])
+        re = ev.peak_reynolds[0]
         print(f"  {name}: L = {L_cm} cm, {p_kPa} kPa for {t_s} s: Z = {ev.Z[0]:.4f}, d_i = "
               + " ".join(f"{v:.3f}" for v in ev.terms[0].d[0]) + ", peak Re " + " ".join(f"{v:.0f}" for v in re)
               + msg)

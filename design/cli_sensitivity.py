@@ -103,7 +103,7 @@ def _map(folder, rec, args) -> int:
     limit = float(limit) if isinstance(limit, (int, float)) and not isinstance(limit, bool) else None
     over = (smap.peak_reynolds > limit) if limit else np.zeros(smap.Z.shape, bool)  # NaN: not over
     plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point, title=title,
-                           over_limit=over if limit else None, reynolds_limit=limit)
+                           over_limit=over, reynolds_limit=limit)
     write_json(folder / f"{stem}.json", {
         "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
         "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,

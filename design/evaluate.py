@@ -302,6 +302,8 @@ class Evaluation:
         the variables.
     peak_flow_m3_s : ndarray, shape (n, n_tube)
         Largest |q| of each tube over all responses [m^3/s].
+    peak_reynolds : ndarray, shape (n, n_tube)
+        The Reynolds number at that flow [-].
     messages : list of str
         The failure message of each infeasible candidate ('' when feasible).
     """
@@ -313,6 +315,7 @@ class Evaluation:
     simulation_ok: np.ndarray
     length_m: np.ndarray
     peak_flow_m3_s: np.ndarray
+    peak_reynolds: np.ndarray
     messages: list
 
 
@@ -392,7 +395,7 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
         else:
             msgs.append("objective not finite")
     return Evaluation(Z=Z, Z_resp=Z_resp_pen, feasible=feasible, terms=terms, simulation_ok=sim_ok,
-                      length_m=L, peak_flow_m3_s=peak_flow, messages=msgs)
+                      length_m=L, peak_flow_m3_s=peak_flow, peak_reynolds=re_peak, messages=msgs)
 
 
 def evaluate(problem: Problem, U, *, weights=None) -> Evaluation:

@@ -49,7 +49,7 @@ from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 from actuator_fe.plain import plain
 from design import lengths as _lengths
 from network.fluid import T_MAX_S
-from network.tube_laws import LAMINAR_REYNOLDS_LIMIT, reynolds_number
+from network.tube_laws import LAMINAR_REYNOLDS_LIMIT
 
 SCHEMA = "viscous-sequencing-design"
 SCHEMA_VERSION = "1.0"
@@ -117,7 +117,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         xi = _lengths.xi_at_flow(L, radius, peak, law=tgt.tube_law)
     tubes = []
     for e in range(top.n_tube):
-        re = float(reynolds_number(peak[e], radius[e]))
+        re = float(ev.peak_reynolds[0, e])
         tubes.append({
             "index": e + 1, "from": names[top.tube_from[e] + 1], "to": names[top.tube_to[e] + 1],
             "xi": float(xi[e]), "length_cm": float(L[e] * 100), "radius_mm": float(radius[e] * 1e3),
