@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .cli_base import is_terminal
 from .constants import THICKNESS_MAX_M, THICKNESS_MIN_M
 from .interrupts import check_interrupt, interrupted
 from .library import DEFAULT_GRID_POINTS, RawCurve, write_library
@@ -498,12 +499,16 @@ def _default_threads(workers: int) -> int:
 
 
 class _Progress:
-    """One tqdm bar per build on stderr plus log lines printed above it."""
+    """One tqdm bar per build on stderr plus log lines printed above it; where stderr is
+    not a terminal (a log file), a plain line per finished thickness instead of the bar's
+    carriage-return redraws."""
 
     def __init__(self, total: int, initial: int, enabled: bool, log: Callable[[str], None] | None):
         self._bar = None
         self._log = log
-        if enabled:
+        self._plain = enabled and not is_terminal(sys.stderr)
+        self._done, self._initial, self._total, self._t0 = initial, initial, total, time.perf_counter()
+        if enabled and not self._plain:
             from tqdm import tqdm
 
             self._bar = tqdm(total=total, initial=initial, desc="library", unit="thickness",
@@ -518,8 +523,14 @@ class _Progress:
             print(text, file=sys.stderr)
 
     def step(self) -> None:
+        self._done += 1
         if self._bar is not None:
             self._bar.update(1)
+        elif self._plain:
+            elapsed = time.perf_counter() - self._t0
+            left = elapsed / (self._done - self._initial) * (self._total - self._done)  # tqdm's mean rate
+            print(f"library: {self._done}/{self._total} thicknesses done, {elapsed / 60:.1f} min, "
+                  f"about {left / 60:.1f} min left", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

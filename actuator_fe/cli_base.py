@@ -17,6 +17,14 @@ from collections.abc import Sequence
 from actuator_fe.interrupts import interruptible, interrupted
 
 
+def is_terminal(stream) -> bool:
+    """Whether a stream is a terminal (progress bars there; plain lines into a log)."""
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # a closed or replaced stream
+        return False
+
+
 class UsageError(ValueError):
     """Bad user input; the message names the parameter and the constraint."""
 

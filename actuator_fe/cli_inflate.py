@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_fe.atomic import write_text_atomic
-from actuator_fe.cli_base import UsageError, check_creatable, writable_folder
+from actuator_fe.cli_base import UsageError, check_creatable, is_terminal, writable_folder
 from actuator_fe.cli_solver import add_solver_arguments, check_threads, solver_overrides
 from actuator_fe.interrupts import check_interrupt
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
@@ -143,9 +143,18 @@ def _clear_previous(out: Path) -> None:
         raise UsageError(f"--out {out}: the previous run's files cannot be removed ({exc.strerror})") from None
 
 
-def _progress_bar(k_stop: float, enabled: bool):
+def _progress_bar(k_stop: float, enabled: bool, every: int = 10):
+    """A tqdm bar on a terminal; into a log file (stderr not a terminal), a plain line
+    every ``every`` steps instead of the bar's carriage-return redraws."""
     if not enabled:
         return None, None
+    if not is_terminal(sys.stderr):
+        def plain(info):
+            if info["step"] % every == 0:
+                print(f"inflate: step {info['step']}, dV {info['dV']:.3f}, "
+                      f"P {info['pressure_Pa'] / G_PA:.3f}, K {info['K']:.3f}, {info['iterations']} its",
+                      file=sys.stderr, flush=True)
+        return None, plain
     from tqdm import tqdm
 
     bar = tqdm(total=k_stop, unit="K", file=sys.stderr, dynamic_ncols=True,

@@ -85,10 +85,10 @@ def load_problem(args):
 def _progress(quiet, prefix=""):
     """The per-generation callback: a progress line (unless ``quiet``), and the place
     where an interruption that a compiled kernel swallowed is raised again."""
-    def show(gen, best, sigma):
+    def show(gen, best, sigma, max_std):
         check_interrupt()
         if not quiet:
-            print(f"{prefix}generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
+            print(f"{prefix}generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}  max std = {max_std:.3g}",
                   file=sys.stderr, flush=True)
     return show
 
@@ -267,10 +267,11 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
 
     quiet = args.quiet
 
-    def progress(k, a, gen, best, sigma):
+    def progress(k, a, gen, best, sigma, max_std):
         check_interrupt()  # one a compiled kernel swallowed
         if not quiet:
-            print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}",
+            print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}  "
+                  f"max std = {max_std:.3g}",
                   file=sys.stderr, flush=True)
 
     from design.checkpoint import FOLDER, SweepCheckpoints, clear_folder, run_key

@@ -61,7 +61,7 @@ def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=Non
     ----------
     alphas : sequence of float in [0, 1]
     progress : callable, optional
-        ``progress(k_alpha, alpha, generation, best_Z, sigma)``.
+        ``progress(k_alpha, alpha, generation, best_Z, sigma, max_std)``.
     log_dir : Path, optional
         pycma's files go to ``log_dir/alpha_<k>``.
     checkpoints : object with ``load(k, alpha)`` and ``save(k, alpha, result)``, optional
@@ -86,7 +86,7 @@ def sweep(problem: Problem, settings: OptimiserSettings, alphas, *, progress=Non
             continue
         s = replace(settings, seed=settings.seed + k,
                     log_dir=None if log_dir is None else log_dir / f"alpha_{k:02d}")
-        cb = None if progress is None else (lambda g, z, sg, k=k, a=a: progress(k, a, g, z, sg))
+        cb = None if progress is None else (lambda g, z, sg, sd, k=k, a=a: progress(k, a, g, z, sg, sd))
         log = None if checkpoints is None else checkpoints.evaluation_log(k, a)
         try:
             designs.append(solve(problem, s, weights=weights, progress=cb,

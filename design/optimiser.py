@@ -215,7 +215,7 @@ def sample_in_bounds(ask: Callable[[int], np.ndarray], n: int, max_resamples: in
 
 
 def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: OptimiserSettings, *,
-             progress: Callable[[int, float, float], None] | None = None) -> OptimisationResult:
+             progress: Callable[[int, float, float, float], None] | None = None) -> OptimisationResult:
     """Minimise a batch objective over [0, 1]^n_var with CMA-ES.
 
     Parameters
@@ -226,7 +226,10 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
     n_var : int
     settings : OptimiserSettings
     progress : callable, optional
-        Called after each generation with (generation, best Z so far, sigma).
+        Called after each generation with (generation, best Z so far, sigma, max std). The
+        largest standard deviation, sigma * sqrt(max diag C), is the search's width in the
+        cube; sigma alone can grow by orders of magnitude while C shrinks (an optimum on a
+        bound, with rejection sampling).
 
     Returns
     -------
@@ -310,7 +313,7 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
             rec["cpu_s"].append(time.process_time() - c0)
             rec["run"].append(run)
             if progress is not None:
-                progress(gen, best_Z, float(es.sigma))
+                progress(gen, best_Z, float(es.sigma), float(np.max(rec["std"][-1])))
             if gen >= settings.max_generations:
                 reason = "max_generations"
                 break

@@ -98,7 +98,8 @@ def solve(problem: Problem, settings: OptimiserSettings, *, weights=None, progre
     weights : sequence of float, shape (n_resp,), optional
         Scalarisation over responses (multi-objective: (alpha, 1 - alpha)).
     progress : callable, optional
-        ``progress(generation, best_Z, sigma)`` after each generation.
+        ``progress(generation, best_Z, sigma, max_std)`` after each generation (max_std: the
+        largest standard deviation of the search distribution in the unit cube).
     objective_wrapper : callable, optional
         ``objective_wrapper(fun) -> fun`` around the batch objective (candidates -> Z):
         `design.checkpoint.EvaluationLog.wrap` replays an interrupted run's values.

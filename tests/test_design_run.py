@@ -141,7 +141,7 @@ def test_cli_run_writes_everything(tmp_path, library, capsys):
     rc = main(["run", str(target), "--library", str(library), "--out", str(out)])
     err = capsys.readouterr().err
     assert sum(line.startswith("generation ") for line in err.splitlines()) == 4
-    assert "best Z" in err and "sigma" in err
+    assert "best Z" in err and "sigma" in err and "max std" in err
     rec = json.loads((out / "design.json").read_text())
     assert rc == (0 if rec["feasible"] else 1)  # 1 with a line on stderr: no feasible design
     for key in ("name", "Z", "actuators", "tubes", "thickness_mm", "p_input_kPa", "t_input_s",

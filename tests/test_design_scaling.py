@@ -94,3 +94,16 @@ def test_diagonal_phase_reaches_pycma():
     for bad in (-1, 1):
         with pytest.raises(ValueError, match="diagonal_generations"):
             OptimiserSettings(diagonal_generations=bad)
+
+
+def test_progress_reports_the_search_width_as_well_as_sigma():
+    # an optimum in a corner of the cube: with rejection sampling sigma outgrows the
+    # search's real width, sigma * sqrt(max diag C), which the progress line also gives
+    seen = []
+    r = minimise(lambda X: X.sum(axis=1), 4, OptimiserSettings(seed=2, population=12, max_generations=60),
+                 progress=lambda g, z, s, m: seen.append((g, z, s, m)))
+    g, z, sigma, width = (np.array(v) for v in zip(*seen))
+    assert np.array_equal(g, np.arange(1, r.generations + 1))
+    assert np.allclose(z, r.history.best_so_far) and np.allclose(sigma, r.history.sigma)
+    assert np.allclose(width, r.history.std.max(axis=1))
+    assert np.max(sigma / width) > 2.0  # measured 2.25 here

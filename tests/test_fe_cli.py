@@ -232,3 +232,16 @@ def test_an_unknown_argument_is_named_with_its_command(argv, prog, capsys):
     err = capsys.readouterr().err.strip()
     assert exit_.value.code == 2 and err.startswith(f"{prog}: error: unrecognized arguments: --bogus"), err
     assert len(err.splitlines()) == 1
+
+
+def test_progress_into_a_log_is_plain_lines(capsys):
+    # stderr captured (not a terminal): no tqdm redraws with carriage returns, a line per 10 steps
+    from actuator_fe.cli_inflate import _progress_bar
+    bar, update = _progress_bar(2.0, True)
+    assert bar is None
+    for step in range(1, 21):
+        update({"step": step, "dV": 0.1 * step, "pressure_Pa": 1e4, "K": 0.01 * step, "iterations": 2})
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    assert err.splitlines() == [f"inflate: step {s}, dV {0.1 * s:.3f}, P 0.515, K {0.01 * s:.3f}, 2 its"
+                                for s in (10, 20)]

@@ -2,6 +2,7 @@
 failures as results, CLI, leave-one-out, figures; and one coarse FE build end to end."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -669,3 +670,15 @@ def test_limit_threads_after_numba_started_lets_later_compilations_run(tmp_path)
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["2", "1"]
+
+
+def test_build_progress_into_a_log_is_plain_lines(capsys):
+    progress = B._Progress(8, 2, True, None)  # stderr captured: not a terminal
+    progress.step()
+    progress.line("a log line")
+    progress.close()
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    lines = err.splitlines()
+    assert re.fullmatch(r"library: 3/8 thicknesses done, \d+\.\d min, about \d+\.\d min left", lines[0])
+    assert lines[1] == "a log line"
