@@ -15,7 +15,7 @@ import numpy as np
 
 from design.evaluate import Problem
 from design.optimiser import OptimiserSettings
-from design.solve import Design, analyse, solve
+from design.solve import analyse, solve
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from actuator_fe import build as B
-from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
 from actuator_fe.features import curve_plateau
 from actuator_fe.library import RawCurve, read_library, synthetic_curves
 from actuator_fe.loo import holdout_errors, leave_one_out, subset_indices, subset_study
@@ -373,7 +372,8 @@ def test_cli_synthetic_build_with_figures(tmp_path):
     out = tmp_path / "lib" / "actuators.h5"
     r = _cli("--source", "synthetic", "--count", "5", "--out", str(out), "--workers", "2")
     assert r.returncode == 0, r.stderr
-    assert "library:" in r.stderr and "100%" in r.stderr  # the tqdm bar
+    # stderr is a pipe here: plain progress lines, not the tqdm bar's redraws
+    assert "library: 5/5 thicknesses done" in r.stderr and "\r" not in r.stderr
     assert r.stderr.count("t = ") == 5 and "peak RSS" in r.stderr
     lib = read_library(out)
     assert lib.attrs["source"] == "synthetic" and "actuator_fe library" in lib.attrs["command"]
@@ -682,3 +682,13 @@ def test_build_progress_into_a_log_is_plain_lines(capsys):
     lines = err.splitlines()
     assert re.fullmatch(r"library: 3/8 thicknesses done, \d+\.\d min, about \d+\.\d min left", lines[0])
     assert lines[1] == "a log line"
+
+
+def test_build_progress_on_a_terminal_is_the_tqdm_bar(capsys, monkeypatch):
+    monkeypatch.setattr(B, "is_terminal", lambda stream: True)
+    progress = B._Progress(2, 0, True, None)
+    progress.step()
+    progress.step()
+    progress.close()
+    err = capsys.readouterr().err
+    assert "library: 100%" in err and "2/2" in err and "thicknesses done" not in err
