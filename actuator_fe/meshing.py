@@ -373,8 +373,8 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: 2 % of ``finer`` at both ends of the range (``library`` is 3.6 % above it in pressure
 #: at dV = 10), but its curves reach the solver's 0.98 Gent check at the edges sooner
 #: (t = 4 mm at dV = 16.4, K = 0.80, against 26.7 and 1.09); stopped at the lock itself
-#: (``--gent-stop 1.0``) they reach K >= 1 again, at 2x the build time:
-#: ``library/actuators-edges.h5`` (twelfth session). ``fine`` and ``finer`` refine the
+#: (``--gent-stop 1.0``) they reach K >= 1 again, at 3.6x the build time (65.1 against
+#: 18.0 min): ``library/actuators-edges.h5`` (twenty-fourth session). ``fine`` and ``finer`` refine the
 #: edges too (references of the study); the ``*-unrefined`` ones are those of the first
 #: ten sessions, to reproduce older tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,

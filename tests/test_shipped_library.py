@@ -41,10 +41,13 @@ def test_provenance_says_how_it_was_built(lib, path):
         assert a["solver"]["snap_line_search"] == "merit"  # the fifteenth session's
         # what `make library` builds today: the key of the default configuration
         assert a["build"]["config_key"] == fingerprint(fe_config("library", library_settings()))
-    else:  # built at commit 70322a7, where `library-edges` was named `library`
+    else:  # rebuilt in the twenty-fourth session with that session's solver, to the lock
+        assert a["mesh"]["preset"] == "library-edges" and a["solver"]["gent_stop_fraction"] == 1.0
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library-edges"].parameters())
-        assert a["solver"]["gent_stop_fraction"] == 1.0
-        assert "inertia_correction" not in a["solver"]  # before the inertia correction
+        assert "--mesh library-edges --gent-stop 1.0" in a["command"]
+        # what `make library PRESET=library-edges GENT_STOP=1.0` builds today
+        edges = fe_config("library-edges", library_settings(gent_stop_fraction=1.0))
+        assert a["build"]["config_key"] == fingerprint(edges)
     assert a["geometry"]["length_m"] == pytest.approx(0.075)
     assert a["materials"]["ecoflex"]["shear_modulus_Pa"] == pytest.approx(19.43e3)
     assert a["materials"]["elite"]["shear_modulus_Pa"] == pytest.approx(0.375e6)
@@ -76,8 +79,9 @@ def test_leave_one_out_error_within_target(lib):
     spacing, 0.71 mm) within 2 % of its range, over the range both neighbours cover.
     Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.29 %,
     K 1.05 % (0.30 % and 1.39 % before the inertia correction, over a shorter range); on
-    the edges library P 0.35 %, K 0.95 % (the 22-thickness library meshed per thickness
-    of the third session: P 1.16 %, K 4.37 %)."""
+    the edges library P 0.31 %, K 0.92 % (0.35 % and 0.95 % on its twelfth-session build,
+    to dV = 20.97 at most; the 22-thickness library meshed per thickness of the third
+    session: P 1.16 %, K 4.37 %)."""
     errs = leave_one_out(lib.thickness_m, lib.dV, lib.P, lib.K)
     print(f"\nleave-one-out: max P {max(e.P_rel for e in errs):.2%}, max K {max(e.K_rel for e in errs):.2%}")
     assert max(e.P_rel for e in errs) < 0.02 and max(e.K_rel for e in errs) < 0.02
@@ -87,7 +91,7 @@ def test_raw_points_resolve_each_curve_in_volume(lib):
     """The volume direction's counterpart of leave-one-out: each curve's PCHIP through
     every other valid raw point (twice the solver's spacing, up to 1.0 in dV) predicts the
     points left out within 1 % of the row's range. Measured: P 0.30 %, K 0.30 % on the
-    default file, P 0.34 %, K 0.05 % on the edges file (the largest P errors at the
+    default file, P 0.25 %, K 0.13 % on the edges file (the largest P errors at the
     plateau's knee near dV = 1.5). At the solver's own spacing the error is smaller still: a t = 2.9 mm
     `coarse` curve at max_increment 0.5 against one at 0.25 differs by at most 0.11 % in P
     and 0.06 % in K (docs/fe-convergence.md, "Twenty-third session")."""
