@@ -263,7 +263,7 @@ def library_settings(**overrides):
     ``max_volume_change`` (``--max-dv``) caps it. ``gent_stop_fraction = 1.0``
     (``--gent-stop 1.0``) ends the curves at the lock itself instead of at 0.98 at one
     quadrature point: what `library/actuators-edges.h5` was built with (docs/fe-convergence.md,
-    "Twelfth session")."""
+    "Twelfth session" and "Twenty-fourth session")."""
     from .constants import V0_M3
     from .solver import InflationSettings
 

@@ -13,11 +13,12 @@ import importlib
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import TextIO
 
 from actuator_fe.interrupts import interruptible, interrupted
 
 
-def is_terminal(stream) -> bool:
+def is_terminal(stream: TextIO) -> bool:
     """Whether a stream is a terminal (progress bars there; plain lines into a log)."""
     try:
         return bool(stream.isatty())

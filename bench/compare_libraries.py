@@ -33,6 +33,8 @@ def compare(path_a, path_b, n: int = 400, start_dV: float = 0.3) -> list[dict]:
             dV = dv / lib.v0_m3
             curves.append((dV, PchipInterpolator(dV, p / lib.G_Pa), PchipInterpolator(dV, k / lib.kappa_ref_per_m)))
         top = min(curves[0][0][-1], curves[1][0][-1])
+        if top <= start_dV:
+            raise ValueError(f"t = {ca.thickness_m * 1e3:.3f} mm: the curves share no volumes beyond dV = {start_dV}")
         x = np.linspace(start_dV, top, n)
         Pa, Pb = curves[0][1](x), curves[1][1](x)
         dK = np.abs(curves[1][2](x) - curves[0][2](x))

@@ -227,8 +227,8 @@ def minimise(fun: Callable[[np.ndarray], np.ndarray], n_var: int, settings: Opti
     settings : OptimiserSettings
     progress : callable, optional
         Called after each generation with (generation, best Z so far, sigma, max std). The
-        largest standard deviation, sigma * sqrt(max diag C), is the search's width in the
-        cube; sigma alone can grow by orders of magnitude while C shrinks (an optimum on a
+        largest standard deviation (the largest of pycma's ``stds``, sigma times the square
+        root of C's diagonal) is the search's width in the cube; sigma alone can grow by orders of magnitude while C shrinks (an optimum on a
         bound, with rejection sampling).
 
     Returns

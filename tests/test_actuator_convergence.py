@@ -104,7 +104,8 @@ _LIBRARY_MISSES = pytest.mark.xfail(strict=True, reason=(
     "`library` is +3.65 % (t = 1.5 mm) and +3.59 % (4 mm) above it in pressure at dV = 10 "
     "(+3.08 % and +2.10 % against the unrefined `finer`); `library-edges` meets the "
     "criterion, but its library, stopped at the Gent lock to keep the range "
-    "(library/actuators-edges.h5), takes 65 min to build, 258-417 s a curve (docs/fe-convergence.md)"))
+    "(library/actuators-edges.h5), takes 65 min to build, 568-1249 s a curve on one thread "
+    "(docs/fe-convergence.md)"))
 
 
 @pytest.mark.slow

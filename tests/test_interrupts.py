@@ -9,6 +9,19 @@ import pytest
 from actuator_fe.interrupts import check_interrupt, interruptible, interrupted
 
 
+@pytest.fixture(autouse=True)
+def python_default_handlers():
+    """Each test starts from Python's own handlers, whatever the suite inherited: a suite
+    started in the background (`make test &`, nohup) inherits an ignored SIGINT, which
+    `interruptible` rightly leaves ignored."""
+    inherited = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield
+    signal.signal(signal.SIGINT, inherited[0])
+    signal.signal(signal.SIGTERM, inherited[1])
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_swallowed_interrupt_is_raised_again_at_the_next_check(sig):
     before = signal.getsignal(signal.SIGTERM)
