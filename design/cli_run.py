@@ -267,12 +267,8 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
 
     quiet = args.quiet
 
-    def progress(k, a, gen, best, sigma, max_std):
-        check_interrupt()  # one a compiled kernel swallowed
-        if not quiet:
-            print(f"alpha {a:.2f}  generation {gen:4d}  best Z = {best:.6f}  sigma = {sigma:.4g}  "
-                  f"max std = {max_std:.3g}",
-                  file=sys.stderr, flush=True)
+    def progress(k, a, gen, best, sigma, max_std):  # the single run's line, each alpha's
+        _progress(quiet, prefix=f"alpha {a:.2f}  ")(gen, best, sigma, max_std)
 
     from design.checkpoint import FOLDER, SweepCheckpoints, clear_folder, run_key
 
