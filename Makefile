@@ -19,6 +19,7 @@ FIGURES ?=
 SCHEDULER ?=
 MAX_DV ?=
 REYNOLDS_LIMIT ?=
+TAU_WEIGHT ?=
 LIBRARY ?= library/actuators.h5
 # Pass a library to the design/simulate stages only when LIBRARY is given explicitly.
 LIBRARY_ARG = $(if $(filter command line environment,$(origin LIBRARY)),--library $(LIBRARY))
@@ -71,8 +72,8 @@ library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKN
 	  $(if $(INERTIA),--inertia-correction $(INERTIA)) $(if $(SNAP),--snap-search $(SNAP)) \
 	  $(if $(RETRY),--retry-exhausted $(RETRY)) $(if $(PRECISION),--factor-precision $(PRECISION)) $(if $(REPRODUCIBLE),--reproducible $(REPRODUCIBLE))
 
-design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/ (OUT, LIBRARY, REYNOLDS_LIMIT)
-	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG) $(if $(REYNOLDS_LIMIT),--reynolds-limit $(REYNOLDS_LIMIT))
+design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) into results/<name>/ (OUT, LIBRARY, REYNOLDS_LIMIT, TAU_WEIGHT)
+	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG) $(if $(REYNOLDS_LIMIT),--reynolds-limit $(REYNOLDS_LIMIT)) $(if $(TAU_WEIGHT),--tau-weight $(TAU_WEIGHT))
 
 simulate: $(STAMP)  ## Simulate SYSTEM (a system TOML) into OUT (default out/<system name>)
 	$(PY) -m network simulate $(SYSTEM) --out $(if $(OUT),$(OUT),out/$(basename $(notdir $(SYSTEM)))) $(LIBRARY_ARG)

@@ -40,6 +40,8 @@ def add_arguments(parser):
     parser.add_argument("--reynolds-limit", type=float,
                         help="a constraint: designs whose tubes' peak Reynolds number exceeds this are "
                              "infeasible (2300: laminar flow, the range of the tube laws)")
+    parser.add_argument("--tau-weight", type=float,
+                        help="w in Z = sum(d_i + w tau_i), >= 0 (default: the target's, else the paper's 0.25)")
     parser.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
 
 
@@ -64,7 +66,8 @@ def load_problem(args):
     changes = {}
     for key, attr in (("seed", "seed"), ("population", "population"),
                       ("max_generations", "max_generations"), ("restarts", "restarts"),
-                      ("xi_map", "xi_map"), ("mode", "mode"), ("reynolds_limit", "reynolds_limit")):
+                      ("xi_map", "xi_map"), ("mode", "mode"), ("reynolds_limit", "reynolds_limit"),
+                      ("tau_weight", "tau_weight")):
         v = getattr(args, attr, None)
         if v is not None:
             changes[key] = v
@@ -229,7 +232,11 @@ def _print_summary(rec, out):
     so_far = rec.get("history", {}).get("best_so_far")
     fine = (f" (re-simulated on the report's grid; the optimiser's own grid and tolerances gave "
             f"{so_far[-1]:.6g})" if so_far is not None and len(so_far) else "")
-    print(f"{rec['name']}: Z = {rec['Z']:.5f}{fine} after {o.get('generations')} generations "
+    from design.objective import TAU_WEIGHT
+
+    w = rec.get("tau_weight", TAU_WEIGHT)
+    weight = "" if w == TAU_WEIGHT else f" (tau_weight w = {w:g})"
+    print(f"{rec['name']}: Z = {rec['Z']:.5f}{weight}{fine} after {o.get('generations')} generations "
           f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
     if o.get("still_improving"):
         advice = ("see the variables on a bound (warning below), or raise max_generations"

@@ -23,7 +23,7 @@ import numpy as np
 
 from actuator_fe.interpolation import ActuatorInterpolator
 from design import lengths as _lengths
-from design.objective import TAU_WEIGHT, objective
+from design.objective import objective
 from design.scaling import Block, DesignSpace, VariableMap
 from design.targets import Target, TargetError
 from network.tube_laws import reynolds_number
@@ -177,7 +177,7 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
         blocks.append(Block(name=p_name, size=1, map=VariableMap(lower=b["P_input"][0], upper=b["P_input"][1])))
         blocks.append(Block(name=t_name, size=1, map=VariableMap(lower=b["T_input"][0], upper=b["T_input"][1])))
     K_top = float(np.max(K_lib))
-    Z_bound = max(float(np.sum(np.hypot(r.K_max + K_top, 1.0) + TAU_WEIGHT)) for r in target.responses)
+    Z_bound = max(float(np.sum(np.hypot(r.K_max + K_top, 1.0) + target.tau_weight)) for r in target.responses)
     return Problem(target=target, interpolator=interpolator, space=DesignSpace(blocks=tuple(blocks)),
                    T_out=T_out, Z_bound=Z_bound)
 
@@ -345,7 +345,8 @@ def score(problem: Problem, cand: Candidates, response, *, weights=None,
     for k, r in enumerate(tgt.responses):
         sl = slice(k * n, (k + 1) * n)
         Kk = np.where(np.isfinite(K[sl]), K[sl], np.nan)
-        tk = objective(T, Kk, r.K_max, r.T_max, kinks=T_in[sl], kink_mask=problem.fed_by_source)
+        tk = objective(T, Kk, r.K_max, r.T_max, weight=tgt.tau_weight, kinks=T_in[sl],
+                       kink_mask=problem.fed_by_source)
         terms.append(tk)
         Z_resp[:, k] = tk.Z
     sim_ok = np.all(ok, axis=0)

@@ -10,7 +10,8 @@ reproduces the design's response.
 design.json (schema ``viscous-sequencing-design`` 1.x), top-level keys:
 
 - ``name``, ``target`` (``shipped:<name>`` or a path), ``mode`` ('paper' | 'physical'),
-  ``xi_map``, ``tube_law_optimised``, ``reynolds_limit`` (the constraint, or null), ``Z``,
+  ``xi_map``, ``tube_law_optimised``, ``reynolds_limit`` (the constraint, or null), ``tau_weight``
+  (w in Z = sum(d_i + w tau_i)), ``Z``,
   ``feasible``, ``message``;
 - ``thickness_mm`` (n_act), ``p_input_kPa``, ``t_input_s``, ``P_input`` (p/G),
   ``T_input`` (t/t_max) - for two targets these sit in ``responses[k]`` instead;
@@ -131,7 +132,7 @@ def design_record(design, *, library_path, library_sha256, target_source="") -> 
         "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
         "name": tgt.name, "target": tgt.source or target_source, "mode": tgt.mode,
         "xi_map": tgt.xi_map, "tube_law_optimised": "xi" if tgt.mode == "paper" else tgt.tube_law,
-        "reynolds_limit": tgt.reynolds_limit,
+        "reynolds_limit": tgt.reynolds_limit, "tau_weight": tgt.tau_weight,
         "Z": float(ev.Z[0]), "feasible": bool(ev.feasible[0]), "message": ev.messages[0],
         "thickness_mm": (cand.thickness_m[0] * 1e3).tolist(),
         "tubes": tubes,

@@ -15,7 +15,7 @@ import numpy as np
 from actuator_fe.constants import G_PA
 from design import lengths as _lengths
 from design.evaluate import Candidates, Problem, build_problem, output_times, simulate
-from design.objective import objective
+from design.objective import TAU_WEIGHT, objective
 from design.targets import ResponseTarget, Target, actuator_names
 from network.fluid import T_MAX_S
 from network.tube_laws import reynolds_number
@@ -74,6 +74,7 @@ def design_from_record(rec: dict, interpolator, *, response: int = 0) -> tuple[P
     target = Target(name=str(rec["name"]), responses=(ResponseTarget(K_max=K, T_max=T),),
                     thickness_mm=np.array(rec["thickness_mm"], float), mode=mode,
                     topology=tuple(feeds[a] for a in actuator_names(len(acts))),
+                    tau_weight=rec.get("tau_weight", TAU_WEIGHT),
                     tube_radius_mm=radius_mm, tube_law=rec.get("physical_check", {}).get("tube_law", "minor-loss")
                     if mode == "paper" else rec.get("tube_law_optimised", "minor-loss"))
     problem = build_problem(target, interpolator)
@@ -112,7 +113,7 @@ def sensitivity_map(problem: Problem, cand: Candidates, p_kPa, t_s, *, chunk: in
         rep = {k: (None if v is None else np.repeat(v, m, axis=0)) for k, v in vars(cand).items()}
         c = Candidates(**{**rep, "P_input": P[sl, None], "T_input": T[sl, None]})
         resp = simulate(problem, c, T_out=T_out)
-        terms = objective(resp.T, resp.K, r.K_max, r.T_max, kinks=T[sl],
+        terms = objective(resp.T, resp.K, r.K_max, r.T_max, weight=problem.target.tau_weight, kinks=T[sl],
                           kink_mask=problem.fed_by_source)
         ok[sl] = resp.ok
         Z[sl] = np.where(resp.ok, terms.Z, np.nan)

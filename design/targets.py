@@ -20,6 +20,7 @@ search settings. One response per file, or two for the multi-objective problem::
     tube_law = "minor-loss"   # physical law ("minor-loss", "minor-loss-printed" or "poiseuille")
     tube_radius_mm = 0.381    # one value or one per tube
     reynolds_limit = 2300       # candidates whose tubes' peak Re exceed this are infeasible
+    tau_weight = 0.25         # w in Z = sum(d_i + w tau_i) (the paper's 1/4)
     topology = "chain"        # or, per actuator, the node its tube comes from (a tree):
                               # ["source", "a1", "a2", "source", "a4", "a5"]
     xi_map = "log"            # or "linear" (the paper's)
@@ -58,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from design.objective import TAU_WEIGHT
 from design.scaling import (LENGTH_BOUNDS_CM, MAP_KINDS, P_INPUT_BOUNDS, T_INPUT_BOUNDS,
                             THICKNESS_BOUNDS_MM, XI_BOUNDS, ScalingError, VariableMap)
 from actuator_fe.constants import G_PA
@@ -97,7 +99,8 @@ DEFAULT_ALPHAS = tuple(np.round(np.linspace(0.0, 1.0, 11), 10))
 _TOP_KEYS = {"name", "description", "thickness_mm", "thickness", "K_max", "T_max",
              "responses", "alpha", "seed", "population", "max_generations", "sigma0", "restarts",
              "diagonal_generations",
-             "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology", "reynolds_limit"}
+             "mode", "tube_law", "tube_radius_mm", "xi_map", "bounds", "topology", "reynolds_limit",
+             "tau_weight"}
 _RESPONSE_KEYS = {"name", "K_max", "T_max"}
 _BOUND_KEYS = {"xi", "thickness_mm", "P_input", "T_input", "length_cm"}
 #: Widest bounds accepted for the tube variables: 1 km of tube, xi up to 1e9 (beyond,
@@ -196,6 +199,10 @@ class Target:
         A constraint: candidates whose peak Reynolds number in any tube exceeds it are
         infeasible (2300 keeps every tube in the laminar range of the tube laws); None
         (default): no constraint, the paper's problem.
+    tau_weight : float
+        w in Z = sum_i (d_i + w tau_i), >= 0; the paper's 1/4 by default. Smaller values
+        favour reaching the targets' points over deflating soon after them (the paper:
+        "w -> 0 expresses a bias towards solutions that just minimize d").
     source : str
         Where the target came from (a path or ``shipped:<name>``).
     """
@@ -217,6 +224,7 @@ class Target:
     xi_map: str = "log"
     bounds: dict = field(default_factory=lambda: dict(_DEFAULT_BOUNDS))
     reynolds_limit: float | None = None
+    tau_weight: float = TAU_WEIGHT
     source: str = ""
 
     def __post_init__(self):
@@ -270,6 +278,9 @@ class Target:
             if not (_is_number(r_max) and math.isfinite(r_max) and r_max > 0):
                 raise TargetError(f"reynolds_limit must be a positive number, got {r_max!r}")
             object.__setattr__(self, "reynolds_limit", float(r_max))  # 2300 and 2300.0: one key
+        if not (_is_number(self.tau_weight) and math.isfinite(self.tau_weight) and self.tau_weight >= 0):
+            raise TargetError(f"tau_weight must be a number >= 0, got {self.tau_weight!r}")
+        object.__setattr__(self, "tau_weight", float(self.tau_weight))
         r = np.atleast_1d(np.asarray(self.tube_radius_mm, dtype=float))
         if r.size == 1:
             r = np.full(n, r[0])
@@ -490,7 +501,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         raise TargetError("missing thickness_mm (or thickness = \"free\")")
     kwargs = {}
     for key in ("seed", "population", "max_generations", "restarts", "diagonal_generations", "sigma0", "mode",
-                "tube_law", "xi_map", "reynolds_limit"):
+                "tube_law", "xi_map", "reynolds_limit", "tau_weight"):
         if key in data:
             kwargs[key] = data[key]
     if "tube_radius_mm" in data:

@@ -97,6 +97,23 @@ def test_reynolds_limit_makes_fast_tubes_infeasible(interp):
     assert np.all(np.diff(ev.Z[fast][np.argsort(over)]) > 0)
 
 
+def test_tau_weight_sets_w_in_the_objective(interp):
+    """Z = sum(d_i + w tau_i) with the target's tau_weight (default the paper's 1/4), for
+    the same simulated candidates; infeasible ones stay above every feasible Z."""
+    base = build_problem(load_target("fig5a").replace(mode="physical"), interp)
+    assert base.target.tau_weight == 0.25
+    U = np.random.default_rng(2).uniform(size=(30, base.space.n_var))
+    U[:, -2] = np.linspace(0.05, 0.4, 30)
+    ev = {w: evaluate(build_problem(base.target.replace(tau_weight=w), interp), U) for w in (0.0, 0.25, 2.0)}
+    ok = ev[0.25].feasible
+    assert ok.any() and (~ok).any()
+    t = ev[0.25].terms[0]
+    for w, e in ev.items():
+        assert np.array_equal(e.feasible, ok)
+        assert np.allclose(e.Z[ok], (t.d.sum(axis=1) + w * t.tau.sum(axis=1))[ok], rtol=1e-12, atol=0)
+        assert e.Z[~ok].min() > e.Z[ok].max()
+
+
 def test_recovery_of_a_random_design(recovery):
     # The designer must find a design at least as good as the one that made the target
     # (within the objective's grid accuracy, 1e-3).
@@ -187,6 +204,28 @@ def test_sensitivity_refuses_a_library_that_is_not_the_designs(tmp_path, library
     assert "is not the design's" in err and "--library" in err and len(err.strip().splitlines()) == 1
     assert not (out / "sensitivity.png").exists()
     assert main(["sensitivity", str(out), "--library", str(library), *grid]) == 0
+
+
+def test_tau_weight_from_the_command_line_to_design_json_and_the_sensitivity_map(tmp_path, library, capsys):
+    from design.__main__ import main
+    from design.sensitivity import design_from_record
+
+    target = tmp_path / "pair.toml"
+    target.write_text('name = "pair"\nthickness_mm = [4.0, 3.0]\nK_max = [0.6, 1.1]\n'
+                      'T_max = [0.12, 0.14]\npopulation = 8\nmax_generations = 2\nseed = 3\n'
+                      'mode = "physical"\n[bounds]\nP_input = [0.0, 2.0]\n')
+    out = tmp_path / "res"
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet",
+                 "--tau-weight", "0"]) == 0
+    assert "(tau_weight w = 0)" in capsys.readouterr().out
+    rec = json.loads((out / "design.json").read_text())
+    assert rec["tau_weight"] == 0.0
+    assert rec["Z"] == pytest.approx(sum(a["d"] for a in rec["actuators"]), rel=1e-9)
+    problem, _ = design_from_record(rec, read_library(library).interpolator())
+    assert problem.target.tau_weight == 0.0
+    assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet",
+                 "--tau-weight", "-1"]) == 2
+    assert "tau_weight must be a number >= 0" in capsys.readouterr().err
 
 
 def test_sensitivity_keeps_to_the_designs_reynolds_limit(tmp_path, library, capsys):

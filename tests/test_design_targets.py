@@ -63,6 +63,9 @@ BAD = {
     "bad_mode": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\nmode = "magic"\n',
     "missing_T": 'thickness_mm = [4.0]\nK_max = [0.5]\n',
     "bad_bounds": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\n[bounds]\nxi = [100, 10]\n',
+    "tau_weight_negative": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\ntau_weight = -0.1\n',
+    "tau_weight_bool": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\ntau_weight = true\n',
+    "tau_weight_nan": 'thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\ntau_weight = nan\n',
 }
 
 
@@ -74,7 +77,7 @@ def test_bad_target_raises(tmp_path, case):
         load_target(str(p))
 
 
-@pytest.mark.parametrize("case", ["lengths", "unknown_key", "T_range", "topology_loop"])
+@pytest.mark.parametrize("case", ["lengths", "unknown_key", "T_range", "topology_loop", "tau_weight_negative"])
 def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
     p = tmp_path / f"{case}.toml"
     p.write_text(BAD[case])
