@@ -1,14 +1,16 @@
 """Benchmark of the designer (not a test): fig5a and fig5e, wall time and quality.
 
     python bench/bench_design.py [--library PATH] [--seeds 1 2 3] [--maps log linear] [--modes paper physical]
-                                 [--targets fig5a fig5e] [--population 50]
+                                 [--targets fig5a fig5e] [--population 50] [--tau-weight W]
 
 Prints, per run: target, xi map, seed, wall time (total and to convergence), generations
 (total and to convergence), evaluations, final Z and every d_i. Uses the shipped library
 (library/actuators.h5) when it exists, otherwise a synthetic one written to a temporary
 folder (and says so: synthetic numbers are not the paper's physics). Targets of issue 5:
 fig5a converged within 10 s on 2 cores; every d_i <= 0.05 on the shipped library. The
-paper reports convergence after 80 (fig5a) and 60 (fig5e) iterations.
+paper reports convergence after 80 (fig5a) and 60 (fig5e) iterations. ``sum_d`` is the sum
+of the d_i: with ``--tau-weight 0`` the run minimises it alone, and a minimum above
+n_act x 0.05 shows that no design of that target has every d_i <= 0.05.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ def main(argv=None) -> int:
     ap.add_argument("--restarts", type=int, default=None)
     ap.add_argument("--reynolds-limit", type=float, default=None,
                     help="the targets' constraint on every tube's peak Reynolds number (e.g. 2300)")
+    ap.add_argument("--tau-weight", type=float, default=None,
+                    help="w in Z = sum(d_i + w tau_i) of every run (default: the target's, the paper's 0.25)")
     from network.tube_laws import PHYSICAL_LAWS
 
     ap.add_argument("--tube-law", default=None, choices=PHYSICAL_LAWS,
@@ -75,7 +79,7 @@ def main(argv=None) -> int:
         pass
     print("wall_s/cpu_s: whole run; conv_*: up to the first generation within 1 % of the final Z")
     print(f"{'target':7s} {'mode/map':8s} {'seed':>4s} {'wall_s':>7s} {'cpu_s':>6s} {'conv_wall':>9s} "
-          f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s} {'max_Re':>6s}  d_i")
+          f"{'conv_cpu':>8s} {'gens':>5s} {'conv_g':>6s} {'paper':>5s} {'evals':>6s} {'Z':>8s} {'sum_d':>6s} {'max_Re':>6s}  d_i")
     rows = []
     for name in args.targets:
         base = load_target(name)
@@ -92,6 +96,8 @@ def main(argv=None) -> int:
                     changes["restarts"] = args.restarts
                 if args.reynolds_limit is not None:
                     changes["reynolds_limit"] = args.reynolds_limit
+                if args.tau_weight is not None:
+                    changes["tau_weight"] = args.tau_weight
                 problem = build_problem(base.replace(**changes), interp)
                 t0 = time.perf_counter()
                 d = solve(problem, settings_for(problem))
@@ -103,7 +109,7 @@ def main(argv=None) -> int:
                 rows.append((name, label, seed, wall, o, d.evaluation.Z[0], di))
                 print(f"{name:7s} {label:8s} {seed:4d} {wall:7.1f} {o.cpu_s:6.1f} {o.converged_wall_s:9.1f} "
                       f"{o.converged_cpu_s:8.1f} {o.generations:5d} {o.converged_generation:6d} {PAPER_ITERATIONS.get(name, 0):5d} "
-                      f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f} {max_re:6.0f}  "
+                      f"{o.evaluations:6d} {d.evaluation.Z[0]:8.4f} {di.sum():6.4f} {max_re:6.0f}  "
                       + " ".join(f"{v:.3f}" for v in di), flush=True)
     if len(rows) > 1:
         print("\nmeans over seeds:")
@@ -116,7 +122,7 @@ def main(argv=None) -> int:
                   f"wall to converge {np.mean([r[4].converged_wall_s for r in sel]):.1f} s "
                   f"(CPU {np.mean([r[4].converged_cpu_s for r in sel]):.1f} s), "
                   f"max d_i {np.max([r[6].max() for r in sel]):.3f}")
-    _paper_designs(interp, args.targets, args.tube_law)
+    _paper_designs(interp, args.targets, args.tube_law, args.tau_weight)
     if args.recovery:
         _recovery(interp, args)
     if tmp is not None:
@@ -124,9 +130,9 @@ def main(argv=None) -> int:
     return 0
 
 
-def _paper_designs(interp, names, tube_law=None):
+def _paper_designs(interp, names, tube_law=None, tau_weight=None):
     """Z of the paper's own designs on this library (lengths with the target's physical
-    tube law, or ``tube_law``)."""
+    tube law, or ``tube_law``; the target's w, or ``tau_weight``)."""
     from actuator_fe.constants import G_PA
     from design.evaluate import build_problem
     from design.solve import analyse
@@ -140,14 +146,16 @@ def _paper_designs(interp, names, tube_law=None):
     for name in rows:
         L_cm, p_kPa, t_s = PAPER_DESIGNS[name]
         target = load_target(name)
-        problem = build_problem(target.replace(mode="physical", tube_law=tube_law or target.tube_law), interp)
+        w = target.tau_weight if tau_weight is None else tau_weight
+        problem = build_problem(target.replace(mode="physical", tube_law=tube_law or target.tube_law,
+                                               tau_weight=w), interp)
         x = problem.space.to_unit({"length_cm": [L_cm], "P_input": [[p_kPa * 1e3 / G_PA]],
                                    "T_input": [[t_s / T_MAX_S]]})[0]
         d = analyse(problem, x)
         ev = d.evaluation
         msg = "" if ev.feasible[0] else f"  ({ev.messages[0]})"
         re = ev.peak_reynolds[0]
-        print(f"  {name}: L = {L_cm} cm, {p_kPa} kPa for {t_s} s: Z = {ev.Z[0]:.4f}, d_i = "
+        print(f"  {name}: L = {L_cm} cm, {p_kPa} kPa for {t_s} s: Z = {ev.Z[0]:.4f} (w = {w:g}), sum d_i = {ev.terms[0].d[0].sum():.4f}, d_i = "
               + " ".join(f"{v:.3f}" for v in ev.terms[0].d[0]) + ", peak Re " + " ".join(f"{v:.0f}" for v in re)
               + msg)
 
