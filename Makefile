@@ -76,7 +76,7 @@ design: $(STAMP)  ## Inverse design for TARGET (a shipped name or a TOML path) i
 	$(PY) -m design run $(TARGET) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG) $(if $(REYNOLDS_LIMIT),--reynolds-limit $(REYNOLDS_LIMIT)) $(if $(TAU_WEIGHT),--tau-weight $(TAU_WEIGHT))
 
 simulate: $(STAMP)  ## Simulate SYSTEM (a system TOML) into OUT (default out/<system name>)
-	$(PY) -m network simulate $(SYSTEM) --out $(if $(OUT),$(OUT),out/$(basename $(notdir $(SYSTEM)))) $(LIBRARY_ARG)
+	$(PY) -m network simulate $(SYSTEM) $(if $(OUT),--out $(OUT)) $(LIBRARY_ARG)
 
 sensitivity: $(STAMP)  ## Map Z over input pressure and duration for DESIGN (a results folder)
 	$(PY) -m design sensitivity $(DESIGN) $(LIBRARY_ARG)

@@ -62,7 +62,6 @@ def load_problem(args):
     from design.evaluate import build_problem
     from design.targets import load_target
 
-    target = load_target(args.target)
     changes = {}
     for key, attr in (("seed", "seed"), ("population", "population"),
                       ("max_generations", "max_generations"), ("restarts", "restarts"),
@@ -71,14 +70,15 @@ def load_problem(args):
         v = getattr(args, attr, None)
         if v is not None:
             changes[key] = v
-    if changes:
-        from design.targets import TargetError
+    from design.targets import TargetError
 
-        try:
-            target = target.replace(**changes)
-        except TargetError as exc:
-            flags = ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in changes.items())
-            raise TargetError(f"{target.source} with {flags}: {exc}") from None
+    try:  # the overrides before the checks: a linear --xi-map admits a zero lower bound
+        target = load_target(args.target, overrides=changes)
+    except TargetError as exc:
+        if not changes:
+            raise
+        flags = ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in changes.items())
+        raise TargetError(f"{exc} (with {flags})") from None
     library_path = resolve_library(args.library)
     library = read_library(library_path)
     problem = build_problem(target, library.interpolator())

@@ -132,10 +132,11 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
     """
     lo_m, hi_m = interpolator.thickness_range_m
     t_lo, t_hi = target.bounds["thickness_mm"]
+    where = f"{target.source}: " if target.source else ""
     if target.free_thickness:
         if t_lo < lo_m * 1e3 - 1e-9 or t_hi > hi_m * 1e3 + 1e-9:
             raise InfeasibleTargetError(
-                f"bounds.thickness_mm [{t_lo:g}, {t_hi:g}] exceed the library's range "
+                f"{where}bounds.thickness_mm [{t_lo:g}, {t_hi:g}] exceed the library's range "
                 f"[{lo_m * 1e3:.4g}, {hi_m * 1e3:.4g}] mm")
     else:
         t = target.thickness_mm
@@ -143,7 +144,7 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
         if np.any(bad):
             k = int(np.argmax(bad))
             raise InfeasibleTargetError(
-                f"thickness_mm[{k}] = {t[k]:g} mm is outside the library's range "
+                f"{where}thickness_mm of actuator a{k + 1} = {t[k]:g} mm is outside the library's range "
                 f"[{lo_m * 1e3:.4g}, {hi_m * 1e3:.4g}] mm")
     K_lib = np.nanmax(interpolator.K, axis=1)                    # per library row
     if target.free_thickness:
@@ -155,7 +156,7 @@ def build_problem(target: Target, interpolator: ActuatorInterpolator) -> Problem
         # close as the library allows, and d_i cannot fall below the shortfall.
         for k in np.nonzero(r.K_max > K_avail * (1 + 1e-9))[0]:
             warnings.warn(
-                f"K_max[{k}] = {r.K_max[k]:g} exceeds the largest curvature in the library "
+                f"K_max of actuator a{k + 1} = {r.K_max[k]:g} exceeds the largest curvature in the library "
                 f"for that actuator ({K_avail[k]:.4g}); d_{k + 1} >= {r.K_max[k] - K_avail[k]:.4g}",
                 UnreachableTargetWarning, stacklevel=2)
     b = target.bounds

@@ -285,8 +285,9 @@ class Target:
         if r.size == 1:
             r = np.full(n, r[0])
         if r.shape != (n,) or not np.all(np.isfinite(r)) or np.any(r <= 0) or np.any(r > MAX_RADIUS_MM):
+            given = np.asarray(self.tube_radius_mm)
             raise TargetError(f"tube_radius_mm must be one value in (0, {MAX_RADIUS_MM:g}] or {n} (one per tube), "
-                              f"got {np.asarray(self.tube_radius_mm).tolist()}")
+                              f"got {given.item() if given.size == 1 else given.tolist()}")
         object.__setattr__(self, "tube_radius_mm", r)
         object.__setattr__(self, "topology", _checked_topology(self.topology, n))
         b = dict(_DEFAULT_BOUNDS)
@@ -300,15 +301,18 @@ class Target:
                 VariableMap(lower=lo, upper=hi,
                             kind=self.xi_map if key in ("xi", "length_cm") else "linear")
             except (TypeError, ValueError, ScalingError) as exc:
-                raise TargetError(f"bounds.{key} must be [lower, upper] with lower < upper "
-                                  f"(and lower > 0 for a log map), got {val!r}") from exc
+                log = " (and lower > 0 for a log map)" if key in ("xi", "length_cm") else ""
+                raise TargetError(f"bounds.{key} must be [lower, upper] with lower < upper{log}, "
+                                  f"got {val!r}") from exc
             if key in _BOUND_LIMITS and not (_BOUND_LIMITS[key][0] <= lo and hi <= _BOUND_LIMITS[key][1]):
                 raise TargetError(f"bounds.{key} must lie within {list(_BOUND_LIMITS[key])}, got {[lo, hi]}")
             b[key] = (lo, hi)
         p_max = MAX_PRESSURE_KPA * 1e3 / G_PA
-        if b["P_input"][0] < 0 or b["P_input"][1] > p_max or b["T_input"][0] < 0 or b["T_input"][1] > 1:
-            raise TargetError(f"bounds: P_input must lie within [0, {p_max:.6g}] (p / G; {MAX_PRESSURE_KPA:g} kPa, "
-                              "what a system file accepts) and T_input within [0, 1]")
+        if b["P_input"][0] < 0 or b["P_input"][1] > p_max:
+            raise TargetError(f"bounds.P_input must lie within [0, {p_max:.6g}] (p / G; {MAX_PRESSURE_KPA:g} kPa, "
+                              f"what a system file accepts), got {list(b['P_input'])}")
+        if b["T_input"][0] < 0 or b["T_input"][1] > 1:
+            raise TargetError(f"bounds.T_input must lie within [0, 1] (t / t_max), got {list(b['T_input'])}")
         object.__setattr__(self, "bounds", b)
         if self.thickness_mm is not None:
             lo, hi = b["thickness_mm"]
@@ -389,9 +393,9 @@ def _checked_topology(topology, n: int) -> tuple[str, ...]:
                           f"from (\"source\" or \"a1\" ... \"a{n}\"), got {list(feeds)!r}")
     for i, f in enumerate(feeds):
         if f != SOURCE and f not in names:
-            raise TargetError(f"topology[{i}] = {f!r} is not \"source\" or one of a1 ... a{n}")
+            raise TargetError(f"topology: the feed of actuator a{i + 1}, {f!r}, is not \"source\" or one of a1 ... a{n}")
         if f == names[i]:
-            raise TargetError(f"topology[{i}]: actuator {f} cannot feed itself")
+            raise TargetError(f"topology: actuator {f} cannot feed itself")
     try:
         Topology(actuators=names, tubes=tuple(zip(feeds, names)))
     except TopologyError as exc:  # a loop of feeds: those actuators never see the source
@@ -422,8 +426,9 @@ def resolve_target_path(spec: str) -> tuple[Path, str]:
     return Path(str(shipped)), f"shipped:{spec}"
 
 
-def load_target(spec: str) -> Target:
-    """Read and validate a target (a shipped name or a TOML path).
+def load_target(spec: str, overrides: dict | None = None) -> Target:
+    """Read and validate a target (a shipped name or a TOML path), with ``overrides`` of
+    its settings (`parse_target`).
 
     Raises
     ------
@@ -439,7 +444,7 @@ def load_target(spec: str) -> Target:
     except OSError as exc:
         raise TargetError(f"{path}: cannot be read ({exc.strerror})") from None
     try:
-        return parse_target(data, source=source, default_name=path.stem)
+        return parse_target(data, source=source, default_name=path.stem, overrides=overrides)
     except TargetError as exc:
         raise TargetError(f"{path}: {exc}") from exc
 
@@ -456,8 +461,13 @@ def _numbers(data, key):
     return np.asarray(val, dtype=float)
 
 
-def parse_target(data: dict, *, source: str = "", default_name: str = "target") -> Target:
-    """Validate a parsed TOML table into a `Target` (see the module docstring)."""
+def parse_target(data: dict, *, source: str = "", default_name: str = "target",
+                 overrides: dict | None = None) -> Target:
+    """Validate a parsed TOML table into a `Target` (see the module docstring).
+
+    ``overrides`` (field -> value, e.g. the command line's ``xi_map``) replace the
+    table's settings before anything is checked, so that, e.g., bounds that only a
+    linear map accepts pass with ``xi_map = "linear"`` given here."""
     unknown = set(data) - _TOP_KEYS
     if unknown:
         raise TargetError(f"unknown key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
@@ -518,8 +528,8 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         kwargs["bounds"] = data["bounds"]
     if "topology" in data:
         v = data["topology"]
-        if not isinstance(v, (str, list)):
-            raise TargetError(f"topology must be \"chain\" or a list of node names, got {v!r}")
+        if not isinstance(v, (str, list)) or (isinstance(v, list) and not v):
+            raise TargetError(f"topology must be \"chain\" or a list of node names, one per actuator, got {v!r}")
         kwargs["topology"] = v
     if "alpha" in data:
         kwargs["alpha"] = tuple(_numbers(data, "alpha").tolist())
@@ -530,4 +540,5 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target") 
         raise TargetError(f"name must be a string, got {name!r}")
     if not isinstance(data.get("description", ""), str):
         raise TargetError(f"description must be a string, got {data['description']!r}")
+    kwargs.update(overrides or {})
     return Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source, **kwargs)

@@ -27,7 +27,8 @@ HELP = "simulate one network system (TOML) and write its response to --out DIR"
 
 def add_arguments(parser):
     parser.add_argument("system", help="system TOML file (format: docs/system-format.md)")
-    parser.add_argument("--out", required=True, help="output folder (created)")
+    parser.add_argument("--out", help="output folder (created; default: out/<the system's name> in the "
+                                      "current folder)")
     parser.add_argument("--library", help="actuator library .h5 (overrides the system file's)")
     parser.add_argument("--method", default="LSODA", choices=("LSODA", "BDF", "Radau", "fast"),
                         help="integrator: scipy solve_ivp method (reference) or the compiled "
@@ -70,7 +71,7 @@ def run(args) -> int:
     library = read_library(library_path)
     interp = library.interpolator()
     curves = _curves(interp, system, args.system)
-    out = writable_folder(args.out, "--out")  # after every input check, before the work
+    out = writable_folder(args.out or default_out(system.name, args.system), "--out")  # after the input checks
     xi0, beta = system.coefficients()
     response = _simulate(system, curves, (xi0, beta), args.method, args.rtol, inertia)
 
@@ -99,6 +100,13 @@ def run(args) -> int:
         print(f"simulation stopped: {response.message}", file=sys.stderr)
         return 1
     return 0
+
+
+def default_out(name: str, path) -> Path:
+    """``out/<name>``, the system's name made a folder name (the file's stem where nothing
+    of the name is left)."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
+    return Path("out") / (safe or Path(path).stem)
 
 
 def _g(x, spec):

@@ -52,6 +52,7 @@ BAD = {
     "topology_self": _THREE + 'topology = ["source", "a2", "a2"]\n',
     "topology_loop": _THREE + 'topology = ["source", "a3", "a2"]\n',
     "topology_type": _THREE + 'topology = 3\n',
+    "topology_empty": _THREE + 'topology = []\n',
     "diagonal_one": _THREE + 'diagonal_generations = 1\n',
     "diagonal_negative": _THREE + 'diagonal_generations = -5\n',
     "lengths": 'thickness_mm = [4.0, 2.9]\nK_max = [1.0, 1.0, 1.0]\nT_max = [0.1, 0.3, 0.5]\n',
@@ -95,6 +96,11 @@ def test_thickness_outside_library_exit_2(tmp_path, capsys):
     rc = main(["run", str(p), "--library", str(lib), "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "outside the library" in err and len(err.splitlines()) == 1
+    assert str(p) in err and "actuator a2" in err  # the file named, the actuator counted from 1
+    p.write_text('thickness = "free"\nK_max = [0.5, 0.5]\nT_max = [0.1, 0.3]\n[bounds]\nthickness_mm = [2.0, 4.0]\n')
+    rc = main(["run", str(p), "--library", str(lib), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and str(p) in err and "bounds.thickness_mm" in err and len(err.splitlines()) == 1
 
 
 def test_unknown_name_and_missing_library_exit_2(tmp_path, capsys):
@@ -128,7 +134,7 @@ def test_unreachable_curvature_warns_and_still_designs(tmp_path):
     r = subprocess.run([sys.executable, "-m", "design", "run", str(target), "--library", str(lib),
                         "--out", str(tmp_path / "out")], capture_output=True, text=True)
     warning = [line for line in r.stderr.splitlines() if "warning" in line and "K_max" in line]
-    assert len(warning) == 1 and "K_max[0] = 2.5 exceeds" in warning[0]
+    assert len(warning) == 1 and "K_max of actuator a1 = 2.5 exceeds" in warning[0]
     import json
     rec = json.loads((tmp_path / "out" / "design.json").read_text())
     assert r.returncode == (0 if rec["feasible"] else 1), r.stderr  # 1: no feasible design
@@ -152,3 +158,20 @@ def test_generation_budget_scales_with_the_variables(synthetic_library):
     assert forty.generation_budget == 420
     assert forty.diagonal_phase == 100 and forty.replace(diagonal_generations=0).diagonal_phase == 0
     assert forty.replace(max_generations=50).generation_budget == 50
+
+
+def test_command_line_map_counts_before_the_bounds_are_checked(tmp_path, capsys, synthetic_library):
+    """A zero lower bound needs a linear map; --xi-map linear on the command line admits it,
+    as the key in the file would, and the error of another map names the flag."""
+    p = tmp_path / "zero.toml"
+    p.write_text('thickness_mm = [4.0, 3.0]\nK_max = [0.5, 0.5]\nT_max = [0.1, 0.3]\n'
+                 'mode = "physical"\n[bounds]\nlength_cm = [0, 100]\n')
+    common = ["--library", str(synthetic_library), "--quiet", "--population", "4", "--max-generations", "1"]
+    rc = main(["run", str(p), "--out", str(tmp_path / "lin"), "--xi-map", "linear", *common])
+    assert rc in (0, 1), capsys.readouterr().err  # 1: a run whose best design is infeasible
+    capsys.readouterr()
+    rc = main(["run", str(p), "--out", str(tmp_path / "log"), "--xi-map", "log", *common])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert str(p) in err and "bounds.length_cm" in err and "--xi-map log)" in err
+    assert not (tmp_path / "log").exists()

@@ -166,3 +166,22 @@ def test_missing_and_foreign_library_exit_2(tmp_path, capsys):
     assert main(["simulate", str(system), "--out", str(tmp_path / "o")]) == 2
     assert "not an HDF5 file" in capsys.readouterr().err
     assert main(["simulate", str(tmp_path / "absent.toml"), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_default_out_folder_is_named_after_the_system(tmp_path, library, monkeypatch):
+    """Without --out the results go to out/<the system's name> (two designs' system.toml
+    files no longer share out/system/)."""
+    from network.cli_simulate import default_out
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("fig3c", "fig3d"):
+        folder = tmp_path / name
+        folder.mkdir()
+        system = _with_library(folder, name, library)
+        renamed = folder / "system.toml"
+        system.rename(renamed)
+        assert main(["simulate", str(renamed), "--rtol", "1e-6"]) == 0
+    for name in ("fig3c", "fig3d"):
+        assert json.loads((tmp_path / "out" / name / "response.json").read_text())["name"] == name
+    assert default_out("my system/v2", "x/system.toml") == Path("out") / "my_system_v2"
+    assert default_out("..", "x/system.toml") == Path("out") / "system"
