@@ -105,6 +105,34 @@ def _check_args(args, overrides: dict) -> None:
                              f"{', '.join(given)} cannot change it (drop them)")
 
 
+def _guard_shipped(plan, args) -> None:
+    """Refuse to replace a library that ships in the repository's ``library/`` folder by
+    a build of another configuration, and to draw another file's figures over the
+    shipped ``library/figures/`` (`make library` has the same two checks)."""
+    import numpy as np
+
+    from .library import LibraryFormatError, default_library_path, read_library
+
+    shipped = default_library_path()
+    out = plan.out.resolve()
+    if out.parent != shipped.parent:
+        return
+    if out.is_file():
+        try:
+            build = read_library(out).attrs.get("build") or {}
+            same = (build.get("config_key") == plan.key and np.allclose(
+                build.get("thicknesses_requested_m", []), plan.thicknesses_m, rtol=1e-12, atol=0))
+        except (LibraryFormatError, OSError, TypeError, ValueError):
+            same = False
+        if not same:
+            raise UsageError(f"--out {args.out} is a shipped library, built with another configuration "
+                             f"(thicknesses or settings); write this build to another file (remove the "
+                             f"shipped one first to replace it)")
+    if out != shipped and args.figures is None and not args.no_figures:
+        raise UsageError(f"--out {args.out}: give --figures DIR or --no-figures (the default figures "
+                         f"folder {shipped.parent / 'figures'} is the shipped library's)")
+
+
 def run(args) -> int:
     from .build import BuildError, library_settings, plan_build, run_build, summary_table
 
@@ -129,6 +157,7 @@ def run(args) -> int:
                               command=_command_line(),
                               schedule_from={"auto": "auto", "none": None}.get(args.schedule_from,
                                                                                args.schedule_from))
+        _guard_shipped(plan, args)
         writable_folder(out.parent, f"--out {out}: its folder")
         if not args.no_figures:  # checked now, not after hours of FE
             writable_folder(Path(args.figures) if args.figures else out.parent / "figures",

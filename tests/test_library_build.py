@@ -692,3 +692,32 @@ def test_build_progress_on_a_terminal_is_the_tqdm_bar(capsys, monkeypatch):
     progress.close()
     err = capsys.readouterr().err
     assert "library: 100%" in err and "2/2" in err and "thicknesses done" not in err
+
+
+def test_cli_will_not_replace_a_shipped_library_by_another_build(tmp_path, monkeypatch, capsys):
+    """`python -m actuator_fe library` into the shipped library folder: a file there is
+    replaced only by a build of its own configuration, and another file's figures need
+    their own folder (the checks `make library` makes too)."""
+    import actuator_fe.library as L
+    from actuator_fe.__main__ import main
+    from actuator_fe.library import file_sha256
+
+    folder = tmp_path / "library"
+    folder.mkdir()
+    shipped = folder / "actuators.h5"
+    monkeypatch.setattr(L, "default_library_path", lambda: shipped)
+    common = ["--source", "synthetic", "--workers", "0", "--no-progress"]
+    assert main(["library", *common, "--count", "3", "--out", str(shipped)]) == 0  # the "shipped" build
+    sha = file_sha256(shipped)
+    capsys.readouterr()
+    assert main(["library", *common, "--count", "2", "--out", str(shipped)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "is a shipped library" in err
+    assert file_sha256(shipped) == sha
+    assert main(["library", *common, "--count", "3", "--out", str(shipped)]) == 0  # its own configuration
+    other = folder / "mine.h5"
+    capsys.readouterr()
+    assert main(["library", *common, "--count", "2", "--out", str(other)]) == 2
+    assert "--figures DIR or --no-figures" in capsys.readouterr().err
+    assert not other.exists()
+    assert main(["library", *common, "--count", "2", "--out", str(other), "--figures", str(tmp_path / "f")]) == 0
