@@ -141,7 +141,9 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
         plots.save_convergence(out / "convergence.png", h, p.space.labels,
                                values_of=lambda U: np.concatenate(
                                    [v for v in p.space.from_unit(U).values()], axis=1),
-                               design_x=design.x)
+                               design_x=design.x,
+                               title=(f"the compromise's run: alpha = {design.weights[0]:g} "
+                                      "(Z = alpha Z1 + (1 - alpha) Z2)" if p.n_resp > 1 else None))
         files["convergence_png"] = "convergence.png"
     rec["files"] = {**rec.get("files", {}), **files}
     write_json(out / "design.json", rec)
@@ -325,6 +327,6 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         print(f"  alpha {e['alpha']:.2f}: Z1 = {e['Z1']:.4f}  Z2 = {e['Z2']:.4f}"
               f"{'  (pareto)' if e['pareto'] else ''}{'' if e['feasible'] else '  (infeasible)'}{beaten}")
     _print_warnings(rec)
-    print(f"wrote {out}/design.json, {out}/pareto.png")
+    print(f"wrote {', '.join(str(out / f) for f in ['design.json', *sorted(rec['files'].values())])}")
     clear_folder(out / FOLDER)  # the sweep is written: nothing left to resume
     return 0 if any(e["feasible"] for e in entries) else 1

@@ -104,7 +104,7 @@ def save_response(path, design_panels):
     return Path(path)
 
 
-def save_convergence(path, history, labels, values_of=None, design_x=None):
+def save_convergence(path, history, labels, values_of=None, design_x=None, title=None):
     """Best and median Z per generation, and every parameter's mean +- std (Fig. 5b, S15).
 
     Parameters
@@ -118,6 +118,8 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     design_x : ndarray, shape (n_var,), optional
         The design (unit cube); its physical values go into the titles. Restarts
         (``history['run']``) are marked by dotted vertical lines.
+    title : str, optional
+        First line of the top panel's title (e.g. which run of a sweep this is).
     """
     plt = _plt()
     best = np.asarray(history["best_Z"], float)
@@ -147,9 +149,10 @@ def save_convergence(path, history, labels, values_of=None, design_x=None):
     for s0 in starts:
         ax.axvline(s0, color="0.5", ls=":", lw=1)
     restarts = "dotted: CMA-ES restarts" if len(starts) else ""
-    ax.set_title(restarts if compact else "; ".join(
+    notes = restarts if compact else "; ".join(
         x for x in (restarts, "below: each variable's mean +- std in the unit cube, titled with the "
-                              "design's value") if x), fontsize=9)
+                              "design's value") if x)
+    ax.set_title("\n".join(x for x in (title, notes) if x), fontsize=9)
     if compact:  # one panel per variable would be a poster: every variable in two panels
         a_mean, a_std = fig.add_subplot(2, 2, 3), fig.add_subplot(2, 2, 4)
         for j, colour in enumerate(ramp_colours(n_var)):

@@ -280,7 +280,7 @@ def test_warnings_name_fast_tubes_and_variables_on_a_bound():
     assert design_warnings(two) == [w[1].replace("actuator 1 fills", "actuator 1 (target 2) fills")]
 
 
-def test_multi_objective_sweep_small(tmp_path, library):
+def test_multi_objective_sweep_small(tmp_path, library, capsys):
     from design.__main__ import main
 
     target = tmp_path / "two.toml"
@@ -297,6 +297,9 @@ def test_multi_objective_sweep_small(tmp_path, library):
     assert any(e["pareto"] for e in sweep)
     assert len(rec["responses"]) == 2 and len(rec["responses"][0]["actuators"]) == 2
     assert (out / "pareto.png").is_file() and (out / "system-1.toml").is_file()
+    wrote = capsys.readouterr().out.strip().splitlines()[-1]  # every file, as design.json lists them
+    for f in ("design.json", "pareto.png", "response.png", "convergence.png", "system-1.toml", "system-2.toml"):
+        assert str(out / f) in wrote and f in {"design.json", *rec["files"].values()}
 
 
 def _dies_at(monkeypatch, n):
