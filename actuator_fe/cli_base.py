@@ -40,7 +40,7 @@ def writable_folder(folder, what: str = "--out"):
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UsageError(f"{what} {folder} cannot be created ({exc.strerror})") from None
-        _probe(folder, what)
+        _probe(folder, f"{what} {folder}")
     return folder
 
 
@@ -61,23 +61,24 @@ def check_creatable(folder, what: str = "--out"):
         base = base.parent
     if not base.is_dir():
         raise UsageError(f"{what} {folder} cannot be created ({base} is not a folder)")
-    _probe(base, what if base == folder else f"{what} {folder}: its folder")
+    _probe(base, f"{what} {folder}" if base == folder else f"{what} {folder} cannot be created: {base}")
     return folder
 
 
-def _probe(folder, what: str) -> None:
+def _probe(folder, subject: str) -> None:
     """Create and remove a file in ``folder``: os.access says yes to root everywhere
-    (/proc), a file says whether one can be written."""
+    (/proc), a file says whether one can be written. ``subject`` starts the message
+    ("SUBJECT is not writable")."""
     import os
     import tempfile
 
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{what} {folder} is not writable")
+        raise UsageError(f"{subject} is not writable")
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
-        raise UsageError(f"{what} {folder} is not writable ({exc.strerror})") from None
+        raise UsageError(f"{subject} is not writable (creating a file there failed: {exc.strerror})") from None
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -171,6 +171,8 @@ def test_writable_folder_tries_a_file(tmp_path):
     if Path("/proc/self").is_dir():
         with pytest.raises(UsageError, match="--out /proc is not writable"):
             writable_folder("/proc", "--out")
+        with pytest.raises(UsageError, match=r"^--out /proc/x/y cannot be created: /proc is not writable \(creating"):
+            writable_folder("/proc/x/y", "--out")
 
 
 @pytest.fixture(scope="module")
