@@ -120,9 +120,18 @@ def _load_mesh(args):
     return tagged
 
 
-#: What an inflation writes into ``--out`` (removed before a new run, so that a folder
-#: never mixes two runs).
+#: What an inflation writes into ``--out`` (the previous run's removed when a new run has
+#: its curves, so that a folder never mixes two runs).
 OUTPUTS = ("curves.csv", "curves.json", "curves.png")
+#: Where the ParaView series is written while the run goes on (moved to ``vtu/`` at the end).
+STAGING = ".vtu-partial"
+
+
+def _remove_tree(folder: Path) -> None:
+    import shutil
+
+    if folder.is_dir():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _clear_previous(out: Path) -> None:
@@ -227,9 +236,14 @@ def run(args) -> int:
     from actuator_fe.solver import inflate
 
     tagged = _load_mesh(args)
+    created = not Path(args.out).is_dir()
     args.out = writable_folder(args.out, "--out")  # made only once everything else is checked
-    _clear_previous(args.out)
-    on_step = _vtu_writer(args.out / "vtu", tagged) if args.vtu else None
+    # The ParaView series is written step by step into a staging folder, and the previous
+    # run's files are replaced only once this run has its curves: an interrupted rerun
+    # leaves the earlier results as they were.
+    staging = args.out / STAGING
+    _remove_tree(staging)
+    on_step = _vtu_writer(staging, tagged) if args.vtu else None
     bar, update = _progress_bar(args.k_stop, not args.no_progress)
 
     def progress(info):
@@ -240,10 +254,21 @@ def run(args) -> int:
     try:
         result = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, settings,
                          progress=progress, on_step=on_step)
+    except BaseException:
+        _remove_tree(staging)
+        if created and not any(args.out.iterdir()):
+            args.out.rmdir()
+        raise
     finally:
         if bar is not None:
             bar.close()
+    _clear_previous(args.out)
     _write_outputs(args.out, result, tagged, args)
+    if args.vtu:
+        (args.out / "vtu").mkdir(exist_ok=True)
+        for f in sorted(staging.iterdir()):
+            f.replace(args.out / "vtu" / f.name)
+        staging.rmdir()
     print(f"{result.stop_reason}: {result.message}; {len(result.volume_change_m3)} points, "
           f"{result.n_dofs} dofs, {result.wall_time_s:.1f} s -> {args.out}", file=sys.stderr)
     return 0 if result.success else 1

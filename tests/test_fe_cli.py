@@ -132,6 +132,31 @@ def test_a_rerun_replaces_the_previous_series(tmp_path):
     assert not list(out.rglob(".*.tmp"))
 
 
+def test_an_interrupted_rerun_keeps_the_previous_results(monkeypatch, tmp_path, capsys):
+    import actuator_fe.solver as solver
+
+    out = tmp_path / "run"
+    base = ["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(out), "--vtu", "--no-progress"]
+    assert main(base + ["--max-dv", "0.05"]) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    plain = solver.inflate
+
+    def interrupted(tagged, materials, settings, progress=None, on_step=None):
+        def one_step(problem, z, info):  # the new run's series starts, then Ctrl-C
+            on_step(problem, z, info)
+            raise KeyboardInterrupt
+        return plain(tagged, materials, settings, progress=progress, on_step=one_step)
+
+    monkeypatch.setattr(solver, "inflate", interrupted)
+    assert main(base + ["--max-dv", "0.3"]) == 130
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before and not (out / ".vtu-partial").exists()
+    fresh = tmp_path / "fresh"
+    assert main(["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(fresh), "--vtu",
+                 "--no-progress"]) == 130
+    assert not fresh.exists()  # an interrupted first run leaves no empty folder
+
+
 def test_a_ctrl_c_inside_a_compiled_kernel_is_an_interruption(monkeypatch, tmp_path, capsys):
     """numba hands a KeyboardInterrupt on as a SystemError caused by it."""
     import actuator_fe.solver as solver
@@ -218,12 +243,12 @@ def test_sigterm_stops_an_inflation_as_ctrl_c_does(tmp_path):
                               "--out", str(out), "--vtu", "--no-progress", "--threads", "1"],
                              stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not (out / "vtu" / "inflation.pvd").exists() and child.poll() is None and time.monotonic() < deadline:
+    while not (out / ".vtu-partial" / "inflation.pvd").exists() and child.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     child.send_signal(signal.SIGTERM)
     err = child.communicate(timeout=120)[1]
     assert child.returncode == 130 and err.strip().endswith("interrupted"), err
-    assert not (out / "curves.json").exists() and not list(out.rglob(".*.tmp"))
+    assert not out.exists()  # the folder this run made, with its partial series, is gone
 
 
 @pytest.mark.parametrize("argv, prog", [(["library", "--bogus"], "python -m actuator_fe library"),
