@@ -71,7 +71,8 @@ def run(args) -> int:
     library = read_library(library_path)
     interp = library.interpolator()
     curves = _curves(interp, system, args.system)
-    out = writable_folder(args.out or default_out(system.name, args.system), "--out")  # after the input checks
+    out = writable_folder(default_out(system.name, args.system) if args.out is None else args.out,
+                          "--out")  # after every input check, before the work
     xi0, beta = system.coefficients()
     response = _simulate(system, curves, (xi0, beta), args.method, args.rtol, inertia)
 
