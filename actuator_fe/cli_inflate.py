@@ -123,8 +123,24 @@ def _load_mesh(args):
 #: What an inflation writes into ``--out`` (the previous run's removed when a new run has
 #: its curves, so that a folder never mixes two runs).
 OUTPUTS = ("curves.csv", "curves.json", "curves.png")
-#: Where the ParaView series is written while the run goes on (moved to ``vtu/`` at the end).
-STAGING = ".vtu-partial"
+#: Where a run writes its files (moved into ``--out`` at the end).
+STAGING = ".inflate-partial"
+
+
+def _replace_previous(out: Path, staging: Path) -> None:
+    """The previous run's files out, this run's (in ``staging``) in: unlinks and renames."""
+    try:
+        _clear_previous(out)
+    except UsageError as exc:
+        raise UsageError(f"{exc}; this run's files are in {staging}") from None
+    for name in OUTPUTS:
+        if (staging / name).is_file():
+            (staging / name).replace(out / name)
+    if (staging / "vtu").is_dir():
+        (out / "vtu").mkdir(exist_ok=True)
+        for f in sorted((staging / "vtu").iterdir()):
+            f.replace(out / "vtu" / f.name)
+    _remove_tree(staging)
 
 
 def _remove_tree(folder: Path) -> None:
@@ -236,14 +252,18 @@ def run(args) -> int:
     from actuator_fe.solver import inflate
 
     tagged = _load_mesh(args)
-    created = not Path(args.out).is_dir()
-    args.out = writable_folder(args.out, "--out")  # made only once everything else is checked
-    # The ParaView series is written step by step into a staging folder, and the previous
-    # run's files are replaced only once this run has its curves: an interrupted rerun
-    # leaves the earlier results as they were.
+    out = Path(args.out)
+    if (out / "vtu").exists() and not (out / "vtu").is_dir():
+        raise UsageError(f"--out {out}: {out / 'vtu'} exists and is not a folder (the ParaView series goes there)")
+    made = [f for f in (out, *out.parents) if not f.exists()]  # what writable_folder creates, deepest first
+    args.out = writable_folder(out, "--out")  # made only once everything else is checked
+    # This run's files (its curves and the ParaView series, written step by step) go into
+    # a staging folder, and replace the previous run's only at the end, by renames: an
+    # interrupted rerun leaves the earlier results as they were.
     staging = args.out / STAGING
     _remove_tree(staging)
-    on_step = _vtu_writer(staging, tagged) if args.vtu else None
+    staging.mkdir()
+    on_step = _vtu_writer(staging / "vtu", tagged) if args.vtu else None
     bar, update = _progress_bar(args.k_stop, not args.no_progress)
 
     def progress(info):
@@ -254,21 +274,19 @@ def run(args) -> int:
     try:
         result = inflate(tagged, {"ecoflex": ecoflex(), "elite": elite_double()}, settings,
                          progress=progress, on_step=on_step)
+        _write_outputs(staging, result, tagged, args)
     except BaseException:
         _remove_tree(staging)
-        if created and not any(args.out.iterdir()):
-            args.out.rmdir()
+        for folder in made:  # the folders this run made, while they are empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
         raise
     finally:
         if bar is not None:
             bar.close()
-    _clear_previous(args.out)
-    _write_outputs(args.out, result, tagged, args)
-    if args.vtu:
-        (args.out / "vtu").mkdir(exist_ok=True)
-        for f in sorted(staging.iterdir()):
-            f.replace(args.out / "vtu" / f.name)
-        staging.rmdir()
+    _replace_previous(args.out, staging)
     print(f"{result.stop_reason}: {result.message}; {len(result.volume_change_m3)} points, "
           f"{result.n_dofs} dofs, {result.wall_time_s:.1f} s -> {args.out}", file=sys.stderr)
     return 0 if result.success else 1

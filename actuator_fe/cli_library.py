@@ -120,17 +120,21 @@ def _guard_shipped(plan, args) -> None:
     if out.is_file():
         try:
             build = read_library(out).attrs.get("build") or {}
-            same = (build.get("config_key") == plan.key and np.allclose(
-                build.get("thicknesses_requested_m", []), plan.thicknesses_m, rtol=1e-12, atol=0))
+            recorded = np.asarray(build.get("thicknesses_requested_m", []), float)
+            planned = np.asarray(plan.thicknesses_m, float)
+            same = (build.get("config_key") == plan.key and build.get("n_grid") == plan.n_grid
+                    and recorded.shape == planned.shape and np.allclose(recorded, planned, rtol=1e-12, atol=0))
         except (LibraryFormatError, OSError, TypeError, ValueError):
             same = False
         if not same:
-            raise UsageError(f"--out {args.out} is a shipped library, built with another configuration "
-                             f"(thicknesses or settings); write this build to another file (remove the "
-                             f"shipped one first to replace it)")
-    if out != shipped and args.figures is None and not args.no_figures:
-        raise UsageError(f"--out {args.out}: give --figures DIR or --no-figures (the default figures "
-                         f"folder {shipped.parent / 'figures'} is the shipped library's)")
+            raise UsageError(f"--out {args.out} is a library of the repository's {shipped.parent.name}/ folder, "
+                             f"built with another configuration (settings, thicknesses or grid); write this "
+                             f"build to another file (remove that one first to replace it)")
+    shipped_figures = shipped.parent / "figures"
+    figures = Path(args.figures).resolve() if args.figures is not None else None
+    if out != shipped and not args.no_figures and (figures is None or figures == shipped_figures):
+        raise UsageError(f"--out {args.out}: give --figures DIR (not {shipped_figures}, the shipped "
+                         f"library's) or --no-figures")
 
 
 def run(args) -> int:

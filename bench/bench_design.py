@@ -167,10 +167,9 @@ def _recovery(interp, args):
     from design.targets import ResponseTarget, load_target
 
     base = load_target("fig5a")
-    if args.population:
-        base = base.replace(population=args.population)
-    if args.restarts is not None:
-        base = base.replace(restarts=args.restarts)
+    for key in ("population", "restarts", "tau_weight", "reynolds_limit", "tube_law"):
+        if getattr(args, key) is not None:  # the runs' settings, so one report has one problem
+            base = base.replace(**{key: getattr(args, key)})
     problem = build_problem(base, interp)
     rng = np.random.default_rng(2024)
     print("\nrecovery runs (random feasible designs of fig5a's actuators; Z_true = its own Z):")

@@ -229,16 +229,20 @@ def prepare_out(out) -> Path:
     return out
 
 
+def _weight_note(rec) -> str:
+    """' (tau_weight w = W)' when the run's w is not the paper's 1/4, else ''."""
+    from design.objective import TAU_WEIGHT
+
+    w = rec.get("tau_weight", TAU_WEIGHT)
+    return "" if w == TAU_WEIGHT else f" (tau_weight w = {w:g})"
+
+
 def _print_summary(rec, out):
     o = rec.get("optimiser", {})
     so_far = rec.get("history", {}).get("best_so_far")
     fine = (f" (re-simulated on the report's grid; the optimiser's own grid and tolerances gave "
             f"{so_far[-1]:.6g})" if so_far is not None and len(so_far) else "")
-    from design.objective import TAU_WEIGHT
-
-    w = rec.get("tau_weight", TAU_WEIGHT)
-    weight = "" if w == TAU_WEIGHT else f" (tau_weight w = {w:g})"
-    print(f"{rec['name']}: Z = {rec['Z']:.5f}{weight}{fine} after {o.get('generations')} generations "
+    print(f"{rec['name']}: Z = {rec['Z']:.5f}{_weight_note(rec)}{fine} after {o.get('generations')} generations "
           f"({o.get('evaluations')} evaluations, {o.get('wall_time_s', float('nan')):.1f} s)")
     if o.get("still_improving"):
         advice = ("see the variables on a bound (warning below), or raise max_generations"
@@ -316,7 +320,8 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
              "files": {"pareto_png": "pareto.png"}}
     rec = write_outputs(sw.designs[c], out, library_path, library_sha, extra=extra)
     if any(e["feasible"] for e in entries):
-        print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}")
+        print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}"
+              f"{_weight_note(rec)}")
     else:
         print(f"{rec['name']}: no alpha found a feasible design (all penalised); "
               "raise population or max_generations", file=sys.stderr)

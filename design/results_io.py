@@ -261,7 +261,7 @@ def system_toml(design, *, library_path=None, physical: bool = False, k: int = 0
     law = "xi" if (p.mode == "paper" and not physical) else tgt.tube_law
     lines = [f"# Designed by `python -m design run` for target {tgt.name!r}"
              + (f" (response {k + 1})" if p.n_resp > 1 else "") + ".",
-             f"name = {_toml_value(tgt.name if p.n_resp == 1 else f'{tgt.name}-{k + 1}')}"]
+             f"name = {_toml_value((tgt.name if p.n_resp == 1 else f'{tgt.name}-{k + 1}') + ('-physical' if physical else ''))}"]
     if library_path is not None:
         lines.append(f"library = {_toml_value(str(Path(library_path).resolve()))}")
     lines += ["", "[input]",

@@ -112,6 +112,9 @@ def test_tau_weight_sets_w_in_the_objective(interp):
         assert np.array_equal(e.feasible, ok)
         assert np.allclose(e.Z[ok], (t.d.sum(axis=1) + w * t.tau.sum(axis=1))[ok], rtol=1e-12, atol=0)
         assert e.Z[~ok].min() > e.Z[ok].max()
+    # the penalty bound has w's share too: Z_bound = sum_i (|dK, dT|_max + w), tau_i <= 1
+    bounds = {w: build_problem(base.target.replace(tau_weight=w), interp).Z_bound for w in (0.0, 2.0)}
+    assert bounds[2.0] - bounds[0.0] == pytest.approx(2.0 * base.target.n_act, rel=1e-12)
 
 
 def test_recovery_of_a_random_design(recovery):
@@ -144,6 +147,7 @@ def test_design_json_system_toml_simulate_round_trip(tmp_path, library, interp):
     phys = tmp_path / "system-physical.toml"
     assert network_main(["simulate", str(phys), "--out", str(tmp_path / "net2")]) == 0
     net2 = json.loads((tmp_path / "net2" / "response.json").read_text())
+    assert (net["name"], net2["name"]) == ("pair", "pair-physical")  # default folders out/pair, out/pair-physical
     for a, b in zip(on_disk["physical_check"]["actuators"], net2["actuators"]):
         assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
 
@@ -221,8 +225,19 @@ def test_tau_weight_from_the_command_line_to_design_json_and_the_sensitivity_map
     rec = json.loads((out / "design.json").read_text())
     assert rec["tau_weight"] == 0.0
     assert rec["Z"] == pytest.approx(sum(a["d"] for a in rec["actuators"]), rel=1e-9)
-    problem, _ = design_from_record(rec, read_library(library).interpolator())
+    problem, cand = design_from_record(rec, read_library(library).interpolator())
     assert problem.target.tau_weight == 0.0
+    # the map scores with the design's w: at the design's own pulse it gives its Z (sum d),
+    # and the paper's w adds the times above threshold
+    from design.sensitivity import sensitivity_map
+
+    point = ([rec["p_input_kPa"]], [rec["t_input_s"]])
+    z0 = sensitivity_map(problem, cand, *point).Z[0, 0]
+    rec_paper = {**rec, "tau_weight": 0.25}
+    z25 = sensitivity_map(*design_from_record(rec_paper, read_library(library).interpolator()), *point).Z[0, 0]
+    assert z0 == pytest.approx(rec["Z"], abs=2e-3)
+    assert z25 - z0 == pytest.approx(0.25 * sum(a["tau"] for a in rec["actuators"]), abs=2e-3)
+    assert z25 - z0 > 0.01
     assert main(["run", str(target), "--library", str(library), "--out", str(out), "--quiet",
                  "--tau-weight", "-1"]) == 2
     assert "tau_weight must be a number >= 0" in capsys.readouterr().err

@@ -150,11 +150,20 @@ def test_an_interrupted_rerun_keeps_the_previous_results(monkeypatch, tmp_path, 
     monkeypatch.setattr(solver, "inflate", interrupted)
     assert main(base + ["--max-dv", "0.3"]) == 130
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    assert after == before and not (out / ".vtu-partial").exists()
+    assert after == before and not (out / ".inflate-partial").exists()
     fresh = tmp_path / "fresh"
-    assert main(["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(fresh), "--vtu",
+    assert main(["inflate", "--thickness", "4.0", "--mesh", "coarse", "--out", str(fresh / "a" / "b"), "--vtu",
                  "--no-progress"]) == 130
-    assert not fresh.exists()  # an interrupted first run leaves no empty folder
+    assert not fresh.exists()  # an interrupted first run leaves none of the folders it made
+    monkeypatch.setattr(solver, "inflate", plain)
+    import actuator_fe.plot_curves as plot_curves
+
+    def dying_png(*a, **k):  # Ctrl-C while the new curves are being written
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plot_curves, "save_curves_png", dying_png)
+    assert main(base + ["--max-dv", "0.3"]) == 130
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_a_ctrl_c_inside_a_compiled_kernel_is_an_interruption(monkeypatch, tmp_path, capsys):
@@ -243,7 +252,7 @@ def test_sigterm_stops_an_inflation_as_ctrl_c_does(tmp_path):
                               "--out", str(out), "--vtu", "--no-progress", "--threads", "1"],
                              stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not (out / ".vtu-partial" / "inflation.pvd").exists() and child.poll() is None and time.monotonic() < deadline:
+    while not (out / ".inflate-partial" / "vtu" / "inflation.pvd").exists() and child.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     child.send_signal(signal.SIGTERM)
     err = child.communicate(timeout=120)[1]

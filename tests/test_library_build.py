@@ -712,12 +712,14 @@ def test_cli_will_not_replace_a_shipped_library_by_another_build(tmp_path, monke
     capsys.readouterr()
     assert main(["library", *common, "--count", "2", "--out", str(shipped)]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "is a shipped library" in err
+    assert len(err.splitlines()) == 1 and "built with another configuration" in err
+    assert main(["library", *common, "--count", "3", "--grid", "50", "--out", str(shipped)]) == 2  # another grid
     assert file_sha256(shipped) == sha
     assert main(["library", *common, "--count", "3", "--out", str(shipped)]) == 0  # its own configuration
     other = folder / "mine.h5"
     capsys.readouterr()
     assert main(["library", *common, "--count", "2", "--out", str(other)]) == 2
-    assert "--figures DIR or --no-figures" in capsys.readouterr().err
+    assert "give --figures DIR" in capsys.readouterr().err
+    assert main(["library", *common, "--count", "2", "--out", str(other), "--figures", str(folder / "figures")]) == 2
     assert not other.exists()
     assert main(["library", *common, "--count", "2", "--out", str(other), "--figures", str(tmp_path / "f")]) == 0
