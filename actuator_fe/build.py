@@ -748,7 +748,7 @@ def provenance_for(config: dict[str, Any], *, command: str = "") -> dict[str, An
                     mesh={"preset": config["preset"], "parameters": config["mesh"]},
                     solver=config["solver"])
     else:
-        prov.update(mesh={"preset": config.get("preset", "none")},
+        prov.update(mesh={"preset": "none"},  # no mesh: the preset name only keys the stand-in build
                     generator={k: v for k, v in config.items() if k != "kind"})
     return prov
 

@@ -6,6 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from .atomic import write_text_atomic
 from .cli_base import UsageError, writable_folder
 from .cli_solver import add_solver_arguments, check_threads, solver_overrides
 
@@ -43,7 +44,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
                         help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
-                        help="folder for the figures (default: <out folder>/figures)")
+                        help="folder for the figures (default: <out folder>/figures, unless that holds another "
+                             "library's figures)")
     parser.add_argument("--no-figures", action="store_true", help="do not draw figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--from-parts", nargs="?", const="auto", default=None, metavar="KEY",
@@ -105,10 +107,30 @@ def _check_args(args, overrides: dict) -> None:
                              f"{', '.join(given)} cannot change it (drop them)")
 
 
+#: In a figures folder: the name of the library file whose figures it holds.
+FIGURES_OWNER = ".library"
+
+
+def _figures_folder(args, out: Path) -> Path:
+    return Path(args.figures) if args.figures else out.parent / "figures"
+
+
+def _check_figures_owner(figdir: Path, out: Path, args) -> None:
+    """Refuse to draw over the figures of another library file (two libraries in one
+    folder share its default ``figures/``)."""
+    owner = figdir / FIGURES_OWNER
+    try:
+        name = owner.read_text().strip() if owner.is_file() else None
+    except OSError:
+        name = None
+    if name is not None and name != out.name:
+        flag = f"--figures {args.figures}" if args.figures else f"--out {args.out}: its figures folder {figdir}"
+        raise UsageError(f"{flag} holds the figures of {name}; give another --figures DIR or --no-figures")
+
+
 def _guard_shipped(plan, args) -> None:
     """Refuse to replace a library that ships in the repository's ``library/`` folder by
-    a build of another configuration, and to draw another file's figures over the
-    shipped ``library/figures/`` (`make library` has the same two checks)."""
+    a build of another configuration (`make library` has the same check)."""
     import numpy as np
 
     from .library import LibraryFormatError, default_library_path, read_library
@@ -130,11 +152,7 @@ def _guard_shipped(plan, args) -> None:
             raise UsageError(f"--out {args.out} is a library of the repository's {shipped.parent.name}/ folder, "
                              f"built with another configuration (settings, thicknesses or grid); write this "
                              f"build to another file (remove that one first to replace it)")
-    shipped_figures = shipped.parent / "figures"
-    figures = Path(args.figures).resolve() if args.figures is not None else None
-    if out != shipped and not args.no_figures and (figures is None or figures == shipped_figures):
-        raise UsageError(f"--out {args.out}: give --figures DIR (not {shipped_figures}, the shipped "
-                         f"library's) or --no-figures")
+
 
 
 def run(args) -> int:
@@ -164,8 +182,9 @@ def run(args) -> int:
         _guard_shipped(plan, args)
         writable_folder(out.parent, f"--out {out}: its folder")
         if not args.no_figures:  # checked now, not after hours of FE
-            writable_folder(Path(args.figures) if args.figures else out.parent / "figures",
-                            "--figures" if args.figures else f"--out {out}: the figures folder")
+            figdir = _figures_folder(args, out)
+            _check_figures_owner(figdir, out, args)
+            writable_folder(figdir, "--figures" if args.figures else f"--out {out}: the figures folder")
         if not args.from_parts:  # the build writes its part files there as it goes
             from .build import default_parts_dir
 
@@ -184,9 +203,10 @@ def run(args) -> int:
     if not args.no_figures:
         from .plot_library import write_figures
 
-        figdir = Path(args.figures) if args.figures else report.path.parent / "figures"
+        figdir = _figures_folder(args, report.path)
         for p in write_figures(report.path, figdir):
             print(f"wrote {p}", file=sys.stderr)
+        write_text_atomic(figdir / FIGURES_OWNER, report.path.name + "\n")
     if report.failed:
         print(f"{len(report.failed)} thickness(es) failed (listed above); rerun to retry them",
               file=sys.stderr)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 import re
 import subprocess
 from collections.abc import Sequence
@@ -330,21 +331,27 @@ def read_library(path) -> ActuatorLibrary:
     import h5py
 
     path = Path(path)
+    if path.is_dir():
+        raise LibraryFormatError(f"{path} is a folder, not a library file")
     if not path.is_file():
         raise LibraryFormatError(f"library file not found: {path}")
     try:
         f = h5py.File(path, "r")
     except OSError:
-        raise LibraryFormatError(f"not an HDF5 file: {path}") from None
+        raise LibraryFormatError(f"{path} cannot be read as HDF5 (not an HDF5 file, or a truncated or "
+                                 f"damaged one)") from None
     with f:
         schema = _decode_attr(f.attrs.get("schema", ""))
         if schema != SCHEMA_NAME:
             raise LibraryFormatError(f"{path} is not an actuator library (schema {schema!r}, expected {SCHEMA_NAME!r})")
-        version = str(_decode_attr(f.attrs.get("schema_version", "")))
+        if "schema_version" not in f.attrs:
+            raise LibraryFormatError(f"{path} has no schema_version attribute")
+        version = str(_decode_attr(f.attrs["schema_version"]))
         if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
             raise LibraryFormatError(
                 f"{path} has schema version {version}; this package reads {SCHEMA_VERSION.split('.')[0]}.x")
         attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+        _check_constants(attrs, path)
         try:
             raw = []
             for key in sorted(f["raw"]):
@@ -363,8 +370,30 @@ def read_library(path) -> ActuatorLibrary:
             raise LibraryFormatError(f"{path} is missing a dataset or attribute ({what})") from None
         except (AttributeError, TypeError, ValueError) as exc:  # a group where a dataset belongs, ...
             raise LibraryFormatError(f"{path} has a malformed dataset or attribute ({exc})") from None
+        except OSError as exc:  # h5py: a compressed chunk that does not decode
+            raise LibraryFormatError(f"{path}: a dataset cannot be read, the file is damaged ({exc})") from None
     _check_grid(lib, path)
     return lib
+
+
+#: The normalisation constants a library must record, and the package's values of them
+#: (SPEC.md section 4: the same constants for every library and every system).
+_CONSTANTS = {"v0_m3": V0_M3, "G_Pa": G_PA, "kappa_ref_per_m": KAPPA_REF_PER_M}
+
+
+def _check_constants(attrs: dict, path) -> None:
+    """The file's normalisation constants are the package's: the network and the designer
+    read P, dV and K with the package's, so a file of others would be misread."""
+    for key, expected in _CONSTANTS.items():
+        if key not in attrs:
+            raise LibraryFormatError(f"{path} is missing the attribute {key}")
+        try:
+            value = float(attrs[key])
+        except (TypeError, ValueError):
+            raise LibraryFormatError(f"{path}: attribute {key} is not a number ({attrs[key]!r})") from None
+        if not math.isclose(value, expected, rel_tol=1e-9):
+            raise LibraryFormatError(f"{path}: {key} = {value:.10g} differs from the package's {expected:.10g} "
+                                     f"(its P, dV and K would be read with the wrong normalisation)")
 
 
 def _check_grid(lib: "ActuatorLibrary", path) -> None:
@@ -383,6 +412,17 @@ def _check_grid(lib: "ActuatorLibrary", path) -> None:
     if raw_t.shape != n_t or not np.allclose(raw_t, lib.thickness_m, rtol=0, atol=1e-12):
         raise LibraryFormatError(f"{path}: its raw curves (t = {', '.join(f'{t * 1e3:g}' for t in raw_t)} mm) "
                                  f"are not the rows of /thickness ({', '.join(f'{t * 1e3:g}' for t in lib.thickness_m)} mm)")
+    # The grid is the resampling of the raw curves (`write_library`): a damaged or edited
+    # dataset shows as a difference (the file stores no checksum of its own).
+    try:
+        _, dV, P, K, dV_max = resample(lib.raw, n_grid=n_v[0])
+    except LibraryFormatError as exc:
+        raise LibraryFormatError(f"{path}: {exc}") from None
+    for name, ours, theirs in (("grid/dV", dV, lib.dV), ("grid/P", P, lib.P), ("grid/K", K, lib.K),
+                               ("grid/dV_max", dV_max, lib.dV_max)):
+        if not np.allclose(ours, theirs, rtol=1e-12, atol=0, equal_nan=True):
+            raise LibraryFormatError(f"{path}: {name} is not the resampling of the raw curves "
+                                     f"(a damaged or edited file)")
 
 
 def synthetic_curves(thicknesses_m, n_points: int = 200) -> list[RawCurve]:
@@ -402,7 +442,7 @@ def synthetic_curves(thicknesses_m, n_points: int = 200) -> list[RawCurve]:
         K = 2.0 * (dV / dV_end) ** 1.3
         out.append(RawCurve(thickness_m=float(t), volume_change_m3=dV * V0_M3, pressure_Pa=P * G_PA,
                             curvature_per_m=K * KAPPA_REF_PER_M, converged=np.ones(n_points, bool),
-                            stop_reason="K=2 reached (synthetic)", meta={"synthetic": True}))
+                            stop_reason="curvature_reached", meta={"synthetic": True}))
     return out
 
 

@@ -49,6 +49,8 @@ def run(args) -> int:
 
     system = load_system(args.system, resolve_library=not args.library)  # --library overrides the file's
     if args.library:
+        if Path(args.library).expanduser().is_dir():
+            raise UsageError(f"--library {args.library} is a folder, not a library file.")
         if not Path(args.library).expanduser().is_file():
             raise UsageError(f"--library {args.library} does not exist.")
         library_path = resolve_library_path(args.library, None)
@@ -123,9 +125,12 @@ def _curves(interp, system, path):
         bad = [n for n, t in zip(system.topology.actuators, system.thickness_m)
                if not np.all(np.isfinite(t))] or list(system.topology.actuators)
         lo, hi = interp.thickness_range_m
-        names = [n for n, t in zip(system.topology.actuators, system.thickness_m)
-                 if not lo - 1e-12 <= t <= hi + 1e-12] or bad
-        raise UsageError(f"{path}: actuator(s) {names}: {exc}") from None
+        outside = [f"{n} ({t * 1e3:g} mm)" for n, t in zip(system.topology.actuators, system.thickness_m)
+                   if not lo - 1e-12 <= t <= hi + 1e-12]
+        if not outside:
+            raise UsageError(f"{path}: actuator(s) {bad}: {exc}") from None
+        raise UsageError(f"{path}: actuator thickness outside the library's range [{lo * 1e3:g}, {hi * 1e3:g}] mm: "
+                         f"{', '.join(outside)}") from None
 
 
 def _simulate(system, curves, coefficients, method, rtol, inertia):

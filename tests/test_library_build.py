@@ -203,7 +203,7 @@ def test_log_line_per_thickness(tmp_path):
     lines = []
     B.run_build(_plan(tmp_path, thicknesses=SIX[:2]), workers=0, progress=False, log=lines.append)
     assert len(lines) == 3 and lines[0].startswith("schedule: 2 task(s) coarse to fine in t")
-    assert lines[1].startswith("t = 1.5000 mm: 200 points") and "stop: K=2 reached" in lines[1]
+    assert lines[1].startswith("t = 1.5000 mm: 200 points") and "stop: curvature_reached" in lines[1]
 
 
 # ---------------------------------------------------------------- parallel ----
@@ -696,8 +696,8 @@ def test_build_progress_on_a_terminal_is_the_tqdm_bar(capsys, monkeypatch):
 
 def test_cli_will_not_replace_a_shipped_library_by_another_build(tmp_path, monkeypatch, capsys):
     """`python -m actuator_fe library` into the shipped library folder: a file there is
-    replaced only by a build of its own configuration, and another file's figures need
-    their own folder (the checks `make library` makes too)."""
+    replaced only by a build of its own configuration (`make library`'s check too), and
+    no build draws over another library's figures (in any folder)."""
     import actuator_fe.library as L
     from actuator_fe.__main__ import main
     from actuator_fe.library import file_sha256
@@ -719,7 +719,8 @@ def test_cli_will_not_replace_a_shipped_library_by_another_build(tmp_path, monke
     other = folder / "mine.h5"
     capsys.readouterr()
     assert main(["library", *common, "--count", "2", "--out", str(other)]) == 2
-    assert "give --figures DIR" in capsys.readouterr().err
+    assert "holds the figures of actuators.h5" in capsys.readouterr().err
     assert main(["library", *common, "--count", "2", "--out", str(other), "--figures", str(folder / "figures")]) == 2
     assert not other.exists()
+    assert (folder / "figures" / ".library").read_text() == "actuators.h5\n"
     assert main(["library", *common, "--count", "2", "--out", str(other), "--figures", str(tmp_path / "f")]) == 0
