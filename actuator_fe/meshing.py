@@ -374,7 +374,12 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: at dV = 10), but its curves reach the solver's 0.98 Gent check at the edges sooner
 #: (t = 4 mm at dV = 16.4, K = 0.80, against 26.7 and 1.09); stopped at the lock itself
 #: (``--gent-stop 1.0``) they reach K >= 1 again, at 3.6x the build time (65.1 against
-#: 18.0 min): ``library/actuators-edges.h5`` (twenty-fourth session). ``fine`` and ``finer`` refine the
+#: 18.0 min): ``library/actuators-edges.h5`` (twenty-fourth session). ``library-edges-mid``
+#: (twenty-fifth session) meshes t = 2.75 mm with 0.75 mm edges and maps that onto every t,
+#: so the thick end's edge elements are stretched 1.45x instead of 2.67x: within 1.31 % of
+#: ``finer`` at both ends with 1.29x the dofs of ``library``; its curves reach the 0.98
+#: check at t = 1.5 mm at dV = 26.0 (K = 1.94) and end near the lock at 4 mm at dV 29.4
+#: (K = 1.16), at 1.5-2.4x the time of ``library``'s (not built into a library yet). ``fine`` and ``finer`` refine the
 #: edges too (references of the study); the ``*-unrefined`` ones are those of the first
 #: ten sessions, to reproduce older tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
@@ -385,6 +390,9 @@ PRESETS: dict[str, MeshPreset] = {
                           description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
     "library-edges": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
                                 description="library, with 0.5 mm on the chambers' ceiling edges"),
+    "library-edges-mid": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.75e-3, reference_thickness_m=2.75e-3,
+                                    description="library, with 0.75 mm on the ceiling edges, meshed at t = 2.75 mm "
+                                                "and mapped onto every t"),
     "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
     "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), ceiling_edge_size_m=0.4e-3),
     "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"),

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 THICKNESSES_MM = (1.5, 4.0)
-CONVERGENCE_PRESETS = ("coarse", "library", "library-edges", "fine", "finer")
+CONVERGENCE_PRESETS = ("coarse", "library", "library-edges", "library-edges-mid", "fine", "finer")
 #: Normalised volume changes dV = dv / v0 (v0 = 4078.125 mm^3) where curves are compared.
 DV_POINTS = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 DV_MAX = 10.0
@@ -109,11 +109,13 @@ _LIBRARY_MISSES = pytest.mark.xfail(strict=True, reason=(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("preset", [pytest.param("library", marks=_LIBRARY_MISSES), "library-edges"])
+@pytest.mark.parametrize("preset", [pytest.param("library", marks=_LIBRARY_MISSES), "library-edges",
+                                    "library-edges-mid"])
 @pytest.mark.parametrize("t_mm", THICKNESSES_MM)
 def test_library_preset_within_2_percent_of_the_finest(t_mm, preset, convergence_runs):
     """Measured in the eleventh session: `library-edges` +0.93 % (t = 1.5 mm) and +1.92 %
-    (4 mm) above `finer` in pressure at worst, curvature within 0.87 %."""
+    (4 mm) above `finer` in pressure at worst, curvature within 0.87 %; in the
+    twenty-fifth, `library-edges-mid` +1.27 % and +1.31 %, curvature within 0.90 %."""
     runs = convergence_runs(t_mm)
     print("\n" + markdown_table({t_mm: runs}))
     for run in runs:
