@@ -308,7 +308,7 @@ def test_fig3_table_reads_nulls():
 def test_no_out_folder_for_a_thickness_outside_the_library(tmp_path, capsys, library):
     path = _system(tmp_path, library, FIG3C.replace("thickness_mm = 4.0", "thickness_mm = 9.0", 1))
     assert network_main(["simulate", str(path), "--out", str(tmp_path / "o" / "deep")]) == 2
-    _one_line_error(capsys, r"s\.toml: actuator\(s\) \['a1'\]")
+    _one_line_error(capsys, r"s\.toml: actuator thickness outside the library's range \[1\.5, 4\] mm: a1 \(9 mm\)")
     assert not (tmp_path / "o").exists()
 
 
