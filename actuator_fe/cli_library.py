@@ -154,7 +154,6 @@ def _guard_shipped(plan, args) -> None:
                              f"build to another file (remove that one first to replace it)")
 
 
-
 def run(args) -> int:
     from .build import BuildError, library_settings, plan_build, run_build, summary_table
 

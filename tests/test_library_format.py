@@ -177,3 +177,42 @@ def test_valid_points_increase_strictly():
     x, p, _ = c.valid_points()
     np.testing.assert_array_equal(x, dv[[0, 1, 2, 5]])
     np.testing.assert_array_equal(p, [0.0, 1.0, 2.0, 5.0])
+
+
+def _copy(src, dst):
+    dst.write_bytes(src.read_bytes())
+    return dst
+
+
+def test_damaged_or_foreign_files_are_refused(tmp_path):
+    """What the reader refuses, naming the file: other normalisation constants (the
+    network reads with the package's), a missing schema version, a grid that is not the
+    resampling of the raw curves, a chunk that does not decode, a folder."""
+    good = write_synthetic_library(tmp_path / "lib.h5")
+    read_library(good)
+    cases = {
+        "G_Pa = 38860 differs from the package's 19430": lambda f: f.attrs.__setitem__("G_Pa", 2 * G_PA),
+        "missing the attribute v0_m3": lambda f: f.attrs.__delitem__("v0_m3"),
+        "no schema_version attribute": lambda f: f.attrs.__delitem__("schema_version"),
+        r"grid/P is not the resampling of the raw curves": lambda f: f["raw"][sorted(f["raw"])[1]]["pressure"]
+        .__setitem__(5, 1.5 * f["raw"][sorted(f["raw"])[1]]["pressure"][5]),
+    }
+    for k, (needle, edit) in enumerate(cases.items()):
+        path = _copy(good, tmp_path / f"case{k}.h5")
+        with h5py.File(path, "a") as f:
+            edit(f)
+        with pytest.raises(LibraryFormatError, match=needle) as info:
+            read_library(path)
+        assert str(path) in str(info.value)
+    path = _copy(good, tmp_path / "flipped.h5")
+    with h5py.File(path, "r") as f:
+        chunk = f["grid/P"].id.get_chunk_info(0)
+    data = bytearray(path.read_bytes())
+    for i in range(chunk.byte_offset + 50, chunk.byte_offset + 60):
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(LibraryFormatError, match="the file is damaged"):
+        read_library(path)
+    (tmp_path / "dir.h5").mkdir()
+    with pytest.raises(LibraryFormatError, match="is a folder"):
+        read_library(tmp_path / "dir.h5")
