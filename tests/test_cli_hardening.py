@@ -356,14 +356,11 @@ def test_a_bug_is_exit_3_with_its_traceback(monkeypatch, capsys):
 def test_a_damaged_library_is_one_line_not_a_traceback(tmp_path, capsys, library):
     """A compressed chunk that no longer decodes: h5py raises OSError on reading, which
     the reader turns into a LibraryFormatError (exit 2), not an internal error (exit 3)."""
+    from test_library_format import damage_a_chunk  # tests/ is on sys.path (pytest's rootdir import)
+
     damaged = tmp_path / "damaged.h5"
     damaged.write_bytes(Path(library).read_bytes())
-    with h5py.File(damaged, "r") as f:
-        chunk = f["grid/P"].id.get_chunk_info(0)
-    data = bytearray(damaged.read_bytes())
-    for i in range(chunk.byte_offset + 50, chunk.byte_offset + 60):
-        data[i] ^= 0xFF
-    damaged.write_bytes(bytes(data))
+    damage_a_chunk(damaged)
     path = _system(tmp_path, library, FIG3C)
     assert network_main(["simulate", str(path), "--library", str(damaged), "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "the file is damaged")

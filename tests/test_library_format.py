@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -184,6 +185,17 @@ def _copy(src, dst):
     return dst
 
 
+def damage_a_chunk(path, dataset: str = "grid/P") -> None:
+    """Flip ten bytes inside the first compressed chunk of ``dataset``: h5py then fails
+    to decode it (OSError on reading)."""
+    with h5py.File(path, "r") as f:
+        chunk = f[dataset].id.get_chunk_info(0)
+    data = bytearray(Path(path).read_bytes())
+    for i in range(chunk.byte_offset + 50, chunk.byte_offset + 60):
+        data[i] ^= 0xFF
+    Path(path).write_bytes(bytes(data))
+
+
 def test_damaged_or_foreign_files_are_refused(tmp_path):
     """What the reader refuses, naming the file: other normalisation constants (the
     network reads with the package's), a missing schema version, a grid that is not the
@@ -205,12 +217,7 @@ def test_damaged_or_foreign_files_are_refused(tmp_path):
             read_library(path)
         assert str(path) in str(info.value)
     path = _copy(good, tmp_path / "flipped.h5")
-    with h5py.File(path, "r") as f:
-        chunk = f["grid/P"].id.get_chunk_info(0)
-    data = bytearray(path.read_bytes())
-    for i in range(chunk.byte_offset + 50, chunk.byte_offset + 60):
-        data[i] ^= 0xFF
-    path.write_bytes(bytes(data))
+    damage_a_chunk(path)
     with pytest.raises(LibraryFormatError, match="the file is damaged"):
         read_library(path)
     (tmp_path / "dir.h5").mkdir()
