@@ -124,8 +124,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     path = Path(args.library)
     try:
-        if path.is_dir():
-            raise LibraryFormatError(f"{path} is a folder, not a library file")
         lib = read_library(path)
     except (LibraryFormatError, OSError) as exc:  # a bad file is one line, not a traceback
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -49,9 +49,7 @@ def run(args) -> int:
 
     system = load_system(args.system, resolve_library=not args.library)  # --library overrides the file's
     if args.library:
-        if Path(args.library).expanduser().is_dir():
-            raise UsageError(f"--library {args.library} is a folder, not a library file.")
-        if not Path(args.library).expanduser().is_file():
+        if not Path(args.library).expanduser().exists():  # a folder: read_library says so
             raise UsageError(f"--library {args.library} does not exist.")
         library_path = resolve_library_path(args.library, None)
     else:

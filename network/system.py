@@ -282,7 +282,7 @@ def resolve_library_path(library: str, base: Path | None) -> Path:
     else:
         tries = ([base / candidate] if base is not None else []) + [Path.cwd() / candidate]
     for p in tries:
-        if p.is_file():
+        if p.exists():  # a folder too: the library reader says what is wrong with it
             return p.resolve()
     raise SystemFileError(f"`library` file not found: {library!r} (looked in "
                           + ", ".join(str(p) for p in tries) + ").")

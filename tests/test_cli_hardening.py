@@ -366,3 +366,14 @@ def test_a_damaged_library_is_one_line_not_a_traceback(tmp_path, capsys, library
     _one_line_error(capsys, "the file is damaged")
     assert design_main(["run", "fig5a", "--library", str(damaged), "--out", str(tmp_path / "d")]) == 2
     _one_line_error(capsys, "the file is damaged")
+
+
+def test_a_folder_given_as_the_library_is_named_as_one(tmp_path, capsys, library):
+    """The library reader says it (one place), whichever command was given the folder."""
+    folder = tmp_path / "lib.h5"
+    folder.mkdir()
+    path = _system(tmp_path, library, FIG3C)
+    assert network_main(["simulate", str(path), "--library", str(folder), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "lib.h5 is a folder, not a library file")
+    assert design_main(["run", "fig5a", "--library", str(folder), "--out", str(tmp_path / "d")]) == 2
+    _one_line_error(capsys, "lib.h5 is a folder, not a library file")
