@@ -18,6 +18,7 @@ THREADS ?=
 FIGURES ?=
 SCHEDULER ?=
 MAX_DV ?=
+MAX_INC ?=
 REYNOLDS_LIMIT ?=
 TAU_WEIGHT ?=
 LIBRARY ?= library/actuators.h5
@@ -53,11 +54,11 @@ meshes: $(STAMP)  ## Regenerate the committed coarse meshes in meshes/
 
 # The settings that change what `make library` builds (the others only change how).
 LIBRARY_CHANGES = $(strip $(if $(filter-out library,$(PRESET)),PRESET) $(if $(THICKNESSES),THICKNESSES) \
-  $(if $(COUNT),COUNT) $(if $(MAX_DV),MAX_DV) $(if $(GENT_STOP),GENT_STOP) $(if $(RESCUE_GENT),RESCUE_GENT) \
+  $(if $(COUNT),COUNT) $(if $(MAX_DV),MAX_DV) $(if $(MAX_INC),MAX_INC) $(if $(GENT_STOP),GENT_STOP) $(if $(RESCUE_GENT),RESCUE_GENT) \
   $(if $(INERTIA),INERTIA) $(if $(SNAP),SNAP) $(if $(RETRY),RETRY) $(if $(PRECISION),PRECISION) \
   $(if $(REPRODUCIBLE),REPRODUCIBLE))
 
-library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKNESSES, COUNT, WORKERS, THREADS, SCHEDULER, FIGURES, MAX_DV, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
+library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKNESSES, COUNT, WORKERS, THREADS, SCHEDULER, FIGURES, MAX_DV, MAX_INC, GENT_STOP, RESCUE_GENT, INERTIA, SNAP, RETRY, PRECISION, REPRODUCIBLE)
 	@if [ "$(origin LIBRARY)" = file ] && [ -n "$(LIBRARY_CHANGES)" ]; then \
 	  echo "make library: $(LIBRARY_CHANGES) change what is built; give LIBRARY=FILE (the default would overwrite the shipped $(LIBRARY))" >&2; exit 2; fi
 	@if [ -z "$(FIGURES)" ] && [ "$(abspath $(dir $(LIBRARY)))" = "$(abspath library)" ] && \
@@ -67,7 +68,7 @@ library: $(STAMP)  ## Build library/actuators.h5 (LIBRARY) by FE (PRESET, THICKN
 	  $(if $(THICKNESSES),--thickness $(THICKNESSES)) $(if $(COUNT),--count $(COUNT)) \
 	  $(if $(WORKERS),--workers $(WORKERS)) $(if $(THREADS),--threads $(THREADS)) \
 	  $(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(if $(FIGURES),--figures $(FIGURES)) \
-	  $(if $(MAX_DV),--max-dv $(MAX_DV)) $(if $(GENT_STOP),--gent-stop $(GENT_STOP)) \
+	  $(if $(MAX_DV),--max-dv $(MAX_DV)) $(if $(MAX_INC),--max-increment $(MAX_INC)) $(if $(GENT_STOP),--gent-stop $(GENT_STOP)) \
 	  $(if $(RESCUE_GENT),--rescue-gent-limit $(RESCUE_GENT)) \
 	  $(if $(INERTIA),--inertia-correction $(INERTIA)) $(if $(SNAP),--snap-search $(SNAP)) \
 	  $(if $(RETRY),--retry-exhausted $(RETRY)) $(if $(PRECISION),--factor-precision $(PRECISION)) $(if $(REPRODUCIBLE),--reproducible $(REPRODUCIBLE))

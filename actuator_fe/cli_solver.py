@@ -10,11 +10,15 @@ MAX_THREADS = 1024
 
 
 def add_solver_arguments(parser) -> None:
-    """``--max-dv``, ``--gent-stop``, ``--rescue-gent-limit``, ``--inertia-correction``,
+    """``--max-dv``, ``--max-increment``, ``--gent-stop``, ``--rescue-gent-limit``, ``--inertia-correction``,
     ``--snap-search``, ``--retry-exhausted``, ``--factor-precision`` and ``--reproducible``."""
     parser.add_argument("--max-dv", type=float, default=None, metavar="DV",
                         help="largest normalised volume change dv/v0 of a curve (default: none, a curve goes "
                              "on to K = 2 or the Gent limit; the solver guards at 60)")
+    parser.add_argument("--max-increment", type=float, default=None, metavar="DV",
+                        help="largest step of the volume continuation in dv/v0 (default 0.4, the solver's; "
+                             "0.5: the solver before the twenty-sixth session, as library/actuators-edges.h5 "
+                             "was built)")
     parser.add_argument("--gent-stop", type=float, default=None, metavar="F",
                         help="end a curve where (I1bar-3)/Jm reaches F at a quadrature point (default 0.98, the "
                              "solver's; 1.0: at the lock itself, as for library/actuators-edges.h5)")
@@ -49,6 +53,8 @@ def solver_overrides(args) -> dict:
     raises `UsageError` naming a bad one."""
     if args.max_dv is not None and not (0 < args.max_dv < float("inf")):
         raise UsageError(f"--max-dv must be finite and > 0 (got {args.max_dv:g})")
+    if args.max_increment is not None and not (0.05 <= args.max_increment < float("inf")):
+        raise UsageError(f"--max-increment must be finite and >= 0.05, the first step (got {args.max_increment:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     rescue_limit = _rescue_gent_limit(args.rescue_gent_limit)
@@ -65,6 +71,8 @@ def solver_overrides(args) -> dict:
     out = {}
     if args.max_dv is not None:
         out["max_volume_change"] = args.max_dv
+    if args.max_increment is not None:
+        out["max_increment"] = args.max_increment
     if args.gent_stop is not None:
         out["gent_stop_fraction"] = args.gent_stop
     if args.rescue_gent_limit is not None:

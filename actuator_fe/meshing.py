@@ -365,34 +365,36 @@ def preset_family(size_m: float, top_layer_elements: float, description: str = "
 #: the pressure at fixed volume is most sensitive to the chambers' ceiling edges (the
 #: re-entrant edges along which the top layer hinges on the walls, where the stretch
 #: concentrates) and the top layer, then to the chamber region, hardly to the Elite
-#: layer or the channels. ``library`` (the shipped library's) refines the top layer to
-#: t / 1.5 and the chamber walls to 2.5 mm on a 4 mm background; it meshes t = 1.5 mm
-#: and maps that mesh onto every thickness: one topology, so P and K are smooth in t
-#: (meshing each t on its own, ``library-remeshed``, makes K jump by up to 3 % of its
-#: range between neighbours). ``library-edges`` adds 0.5 mm on the ceiling edges: within
-#: 2 % of ``finer`` at both ends of the range (``library`` is 3.6 % above it in pressure
-#: at dV = 10), but its curves reach the solver's 0.98 Gent check at the edges sooner
-#: (t = 4 mm at dV = 16.4, K = 0.80, against 26.7 and 1.09); stopped at the lock itself
-#: (``--gent-stop 1.0``) they reach K >= 1 again, at 3.6x the build time (65.1 against
-#: 18.0 min): ``library/actuators-edges.h5`` (twenty-fourth session). ``library-edges-mid``
-#: (twenty-fifth session) meshes t = 2.75 mm with 0.75 mm edges and maps that onto every t,
-#: so the thick end's edge elements are stretched 1.45x instead of 2.67x: within 1.31 % of
-#: ``finer`` at both ends with 1.29x the dofs of ``library``; its curves reach the 0.98
-#: check at t = 1.5 mm at dV = 26.0 (K = 1.94) and end near the lock at 4 mm at dV 29.4
-#: (K = 1.16), at 1.5-2.4x the time of ``library``'s (not built into a library yet). ``fine`` and ``finer`` refine the
-#: edges too (references of the study); the ``*-unrefined`` ones are those of the first
-#: ten sessions, to reproduce older tables.
+#: layer or the channels. ``library`` (the shipped library's, since the twenty-sixth
+#: session) refines the top layer to t / 1.5, the chamber walls to 2.5 mm and the
+#: ceiling edges to 0.75 mm on a 4 mm background; it meshes t = 2.75 mm and maps that
+#: mesh onto every thickness: one topology, so P and K are smooth in t (meshing each t
+#: on its own, ``library-remeshed``, makes K jump by up to 3 % of its range between
+#: neighbours), and the edge elements are stretched at most 1.45x (at 4 mm). It is
+#: within 1.31 % of ``finer`` at both ends of the range with 67606 dofs.
+#: ``library-plain`` (the shipped library's preset until the twenty-fifth session, then
+#: named ``library``) has no edge refinement and meshes t = 1.5 mm, so at 4 mm its edge
+#: elements are stretched 2.67x: +3.65 % (1.5 mm) and +3.59 % (4 mm) above ``finer`` in
+#: pressure at dV = 10, with 52579 dofs. ``library-edges`` refines the edges to 0.5 mm,
+#: meshed at 1.5 mm: within 2 % too (+0.93 % and +1.92 %), but its curves reach the 0.98
+#: Gent check at the edges sooner (t = 4 mm at dV = 16.4, K = 0.80); stopped at the lock
+#: itself (``--gent-stop 1.0``) they reach K >= 1 again, at 3.6x the build time of
+#: ``library-plain``'s (65.1 against 18.0 min): ``library/actuators-edges.h5``
+#: (twenty-fourth session). ``fine`` and ``finer`` refine the edges too (references of
+#: the study); the ``*-unrefined`` ones are those of the first ten sessions, to reproduce
+#: older tables.
 _LIBRARY_SIZES = dict(size_m=4.0e-3, top_layer_size_m=3.0e-3, top_layer_elements=1.5,
                       chamber_region_size_m=2.5e-3, channel_size_m=1.6e-3)
 PRESETS: dict[str, MeshPreset] = {
     "coarse": preset_family(6.0e-3, 1.0, "CI tests and quick looks (the committed meshes)"),
-    "library": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
-                          description="the shipped library: library sizes at t = 1.5 mm, mapped onto every t"),
+    "library": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.75e-3, reference_thickness_m=2.75e-3,
+                          description="the shipped library: library sizes with 0.75 mm on the chambers' ceiling "
+                                      "edges at t = 2.75 mm, mapped onto every t"),
+    "library-plain": MeshPreset(**_LIBRARY_SIZES, reference_thickness_m=1.5e-3,
+                                description="library sizes without edge refinement at t = 1.5 mm, mapped onto "
+                                            "every t (the shipped library's until the twenty-fifth session)"),
     "library-edges": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.5e-3, reference_thickness_m=1.5e-3,
-                                description="library, with 0.5 mm on the chambers' ceiling edges"),
-    "library-edges-mid": MeshPreset(**_LIBRARY_SIZES, ceiling_edge_size_m=0.75e-3, reference_thickness_m=2.75e-3,
-                                    description="library, with 0.75 mm on the ceiling edges, meshed at t = 2.75 mm "
-                                                "and mapped onto every t"),
+                                description="library-plain, with 0.5 mm on the chambers' ceiling edges"),
     "library-remeshed": MeshPreset(**_LIBRARY_SIZES, description="library sizes, each thickness meshed on its own"),
     "fine": dataclasses.replace(preset_family(3.0e-3, 1.5, "mesh-convergence studies"), ceiling_edge_size_m=0.4e-3),
     "finer": dataclasses.replace(preset_family(2.0e-3, 2.0, "mesh-convergence reference"),

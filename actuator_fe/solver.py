@@ -99,7 +99,12 @@ class InflationSettings:
         (4-point quadrature) at the Gent limit at dV = 25.1 (t = 1.5 mm), 34.4 (2.9 mm)
         and 32.4 (4 mm). The library build uses the same default.
     initial_increment, min_increment, max_increment : float
-        Normalised volume increments of the continuation. Below ``min_increment`` (0.02
+        Normalised volume increments of the continuation. ``max_increment`` is 0.4 since
+        the twenty-sixth session (0.5 before): on the `library` mesh at t = 3.286 mm the
+        0.5 steps ended the curve where Newton failed at dV = 21.23 (0.946 of the lock,
+        630 s), while 0.4 and 0.25 both passed that spot to the 0.98 Gent check at dV =
+        36.34 (449 s) and 36.10 (637 s); at 3.643 and 4 mm 0.4 ends where 0.5 does
+        (dV 25.85 and 29.38; docs/fe-convergence.md). Below ``min_increment`` (0.02
         since the seventh session; 0.002 before) the rescue takes over: halving on to
         0.002 cost many 4-iteration failures at crease-like spots, and starting the
         rescue sooner passed spots that had stopped curves (coarse t = 4 mm: Gent stop
@@ -277,7 +282,7 @@ class InflationSettings:
     max_volume_change: float = 60.0
     initial_increment: float = 0.05
     min_increment: float = 0.02
-    max_increment: float = 0.5
+    max_increment: float = 0.4
     growth: float = 1.5
     cutback: float = 0.5
     easy_iterations: int = 8

@@ -24,7 +24,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=int(os.environ.get("NT", "1")))
     ap.add_argument("--attempts", action="store_true", help="print every attempt")
     ap.add_argument("--histories", action="store_true",
-                    help="with --attempts: also each rescue attempt's scaled residual history")
+                    help="with --attempts: also the scaled residual history of each rescue attempt "
+                         "and of each attempt of more than max_newton_iterations iterations")
     args = ap.parse_args(argv)
 
     from actuator_fe import build
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
             dv_t = (vt * r.volume_factor - v_ref) / V0_M3
             print(f"  {'ok  ' if conv else 'FAIL'} {'rescue' if resc else '      '} dV {dv_t:8.4f} "
                   f"{its:3d} its {sec:5.2f} s {msg}")
-            if resc and args.histories:
+            if args.histories and (resc or its > r.settings["max_newton_iterations"]):
                 print("      residuals " + " ".join(f"{x:.1e}" for x in hist))
     return 0
 

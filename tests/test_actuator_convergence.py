@@ -4,9 +4,10 @@ The actuator at t = 1.5 and 4.0 mm is inflated on the meshes of the presets in
 `CONVERGENCE_PRESETS` (coarsest first) up to ``DV_MAX``; the pressure and the curvature
 are interpolated (monotone cubic, between converged points no more than
 ``MAX_INCREMENT`` apart) at the volume changes ``DV_POINTS`` and compared with the
-finest mesh. The ``library`` preset must be within 2 % of the finest in both: it is not
-(a strict expected failure); ``library-edges``, which refines the chambers' ceiling
-edges, is.
+finest mesh. The ``library`` preset (the shipped library's: 0.75 mm ceiling edges, meshed
+at t = 2.75 mm) must be within 2 % of the finest in both, and is; so is ``library-edges``
+(0.5 mm edges, meshed at 1.5 mm); ``library-plain`` (no edge refinement, the shipped
+library's preset until the twenty-fifth session) is not (a strict expected failure).
 
 Slow (`finer` has 185 698 and 228 906 unknowns at t = 1.5 and 4 mm):
 ``make test-slow``. Run as a script to print the
@@ -25,7 +26,7 @@ import numpy as np
 import pytest
 
 THICKNESSES_MM = (1.5, 4.0)
-CONVERGENCE_PRESETS = ("coarse", "library", "library-edges", "library-edges-mid", "fine", "finer")
+CONVERGENCE_PRESETS = ("coarse", "library-plain", "library-edges", "library", "fine", "finer")
 #: Normalised volume changes dV = dv / v0 (v0 = 4078.125 mm^3) where curves are compared.
 DV_POINTS = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 DV_MAX = 10.0
@@ -99,23 +100,23 @@ def markdown_table(runs_by_t: dict[float, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-_LIBRARY_MISSES = pytest.mark.xfail(strict=True, reason=(
+_PLAIN_MISSES = pytest.mark.xfail(strict=True, reason=(
     "measured in the eleventh session against `finer` with its ceiling edges refined: "
-    "`library` is +3.65 % (t = 1.5 mm) and +3.59 % (4 mm) above it in pressure at dV = 10 "
-    "(+3.08 % and +2.10 % against the unrefined `finer`); `library-edges` meets the "
-    "criterion, but its library, stopped at the Gent lock to keep the range "
-    "(library/actuators-edges.h5), takes 65 min to build, 568-1249 s a curve on one thread "
-    "(docs/fe-convergence.md)"))
+    "`library-plain` (the shipped library's preset until the twenty-fifth session) is "
+    "+3.65 % (t = 1.5 mm) and +3.59 % (4 mm) above it in pressure at dV = 10 (+3.08 % and "
+    "+2.10 % against the unrefined `finer`): its edge elements, meshed at 1.5 mm, are "
+    "stretched 2.67x at 4 mm (docs/fe-convergence.md)"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("preset", [pytest.param("library", marks=_LIBRARY_MISSES), "library-edges",
-                                    "library-edges-mid"])
+@pytest.mark.parametrize("preset", ["library", pytest.param("library-plain", marks=_PLAIN_MISSES),
+                                    "library-edges"])
 @pytest.mark.parametrize("t_mm", THICKNESSES_MM)
 def test_library_preset_within_2_percent_of_the_finest(t_mm, preset, convergence_runs):
-    """Measured in the eleventh session: `library-edges` +0.93 % (t = 1.5 mm) and +1.92 %
-    (4 mm) above `finer` in pressure at worst, curvature within 0.87 %; in the
-    twenty-fifth, `library-edges-mid` +1.27 % and +1.31 %, curvature within 0.90 %."""
+    """Measured in the twenty-fifth session: `library` (then named `library-edges-mid`)
+    +1.27 % (t = 1.5 mm) and +1.31 % (4 mm) above `finer` in pressure at worst, curvature
+    within 0.90 %; in the eleventh, `library-edges` +0.93 % and +1.92 %, curvature within
+    0.87 %."""
     runs = convergence_runs(t_mm)
     print("\n" + markdown_table({t_mm: runs}))
     for run in runs:

@@ -384,10 +384,12 @@ def test_inertia_correction_shifts_an_unstable_tangent_until_its_inertia_is_stab
 
 
 def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot():
-    """Coarse t = 2.9 mm to dV = 7: past dV = 5.5 (a local snap of the skin) Newton
-    without the correction converges to equilibria with one unstable mode (one negative
-    eigenvalue beyond the constraints); with it (the default) every converged state is
-    stable, and the two curves agree before the spot."""
+    """Coarse t = 2.9 mm to dV = 7, with steps of up to 0.5 (the solver's largest before the
+    twenty-sixth session; with 0.4, today's, Newton without the correction stays on stable
+    states there): past dV = 5.5 (a local snap of the skin) Newton without the correction
+    converges to equilibria with one unstable mode (one negative eigenvalue beyond the
+    constraints); with it (the default) every converged state is stable, and the two
+    curves agree before the spot."""
     from actuator_fe.assembly import MixedProblem
     from actuator_fe.linsolve import SymmetricSolver, pardiso_available
     from actuator_fe.solver import _Newton
@@ -398,7 +400,7 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     runs = {}
     for ic in (None, InflationSettings().inertia_correction):
         states = []
-        s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, inertia_correction=ic)
+        s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, max_increment=0.5, inertia_correction=ic)
         r = inflate(tagged, MATERIALS, s, on_step=lambda pb, z, info: states.append((info["dV"], z.copy())))
         assert r.stop_reason == "max_volume_reached"
         runs[ic] = (r, states)
@@ -425,7 +427,7 @@ def test_inertia_correction_keeps_the_curve_on_stable_states_past_a_crease_spot(
     # the residual search in the corrected attempts (the solver before the fifteenth
     # session; the default is the merit search) reaches the same stable state at dV = 7
     residual_states = []
-    s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, snap_line_search="residual")
+    s = InflationSettings(volume_scale_m3=V0_M3, max_volume_change=7.0, max_increment=0.5, snap_line_search="residual")
     residual = inflate(tagged, MATERIALS, s,
                        on_step=lambda pb, z, info: residual_states.append((info["dV"], z.copy())))
     modes_residual = [unstable_modes(dv, z) for dv, z in late(residual_states)]

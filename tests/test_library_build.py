@@ -255,6 +255,7 @@ def _cli(*args, cwd=REPO):
     (["--max-dv", "-1"], "--max-dv must be finite and > 0"),
     (["--max-dv", "inf"], "--max-dv must be finite and > 0"),
     (["--gent-stop", "0"], "--gent-stop must lie in (0, 1]"),
+    (["--max-increment", "0.01"], "--max-increment must be finite and >= 0.05"),
     (["--inertia-correction", "1"], "--inertia-correction must lie in [0, 1)"),
     (["--mesh", "nonesuch", "--thickness", "2"], "--mesh must be one of"),
     (["--source", "synthetic", "--mesh", "nonesuch"], "--mesh must be one of"),
@@ -333,10 +334,11 @@ def test_cli_gent_stop_volume_cap_and_inertia_correction_reach_the_written_libra
     pytest.importorskip("gmsh")
     out = tmp_path / "l.h5"
     r = _cli("--mesh", "coarse", "--thickness", "2", "--max-dv", "0.2", "--gent-stop", "1.0", "--workers", "0",
-             "--inertia-correction", "0", "--rescue-gent-limit", "none", "--no-figures", "--no-progress",
-             "--out", str(out))
+             "--inertia-correction", "0", "--rescue-gent-limit", "none", "--max-increment", "0.5", "--no-figures",
+             "--no-progress", "--out", str(out))
     assert r.returncode == 0, r.stderr
     solver = read_library(out).attrs["solver"]
+    assert solver["max_increment"] == 0.5  # the solver's before the twenty-sixth session (0.4 now)
     assert "rescue_gent_limit" not in solver  # 'none': rescue everywhere, the earlier solver (and its keys)
     assert solver["gent_stop_fraction"] == 1.0 and solver["max_volume_change"] == 0.2
     assert "inertia_correction" not in solver  # 0: off, the earlier solver (and its keys)
@@ -355,7 +357,8 @@ def test_settings_added_later_keep_older_keys_until_used(tmp_path):
     projected = B.fe_config("coarse", B.library_settings(line_search="projected"))
     assert projected["solver"]["line_search"] == "projected"
     assert fingerprint(projected) != fingerprint(plain)
-    assert B.fe_config("library")["mesh"]["reference_thickness_m"] == 1.5e-3
+    assert B.fe_config("library-plain")["mesh"]["reference_thickness_m"] == 1.5e-3
+    assert B.fe_config("library")["mesh"]["reference_thickness_m"] == 2.75e-3
     relaxed = B.fe_config("coarse", B.library_settings(stall_accept_tol=1e-4))
     assert relaxed["solver"]["stall_accept_tol"] == 1e-4 and fingerprint(relaxed) != fingerprint(plain)
     assert B.fe_config("coarse")["solver"]["retry_after_exhausted"] is False  # today's default counts

@@ -1,6 +1,6 @@
-"""The shipped libraries: `library/actuators.h5` (the default, built by `make library`)
-and `library/actuators-edges.h5` (the mesh-accurate alternative: ceiling edges refined,
-curves to the Gent lock). Their provenance, physics trends, accuracy between
+"""The shipped libraries: `library/actuators.h5` (the default, built by `make library` on
+the `library` mesh, 0.75 mm ceiling edges) and `library/actuators-edges.h5` (0.5 mm ceiling
+edges, curves to the Gent lock). Their provenance, physics trends, accuracy between
 thicknesses, and the paper's Fig. 3 cases simulated with the network on them. Skipped,
 with the reason, when a file is absent."""
 
@@ -45,8 +45,10 @@ def test_provenance_says_how_it_was_built(lib, path):
         assert a["mesh"]["preset"] == "library-edges" and a["solver"]["gent_stop_fraction"] == 1.0
         assert a["mesh"]["parameters"] == pytest.approx(PRESETS["library-edges"].parameters())
         assert "--mesh library-edges --gent-stop 1.0" in a["command"]
-        # what `make library PRESET=library-edges GENT_STOP=1.0` builds today
-        edges = fe_config("library-edges", library_settings(gent_stop_fraction=1.0))
+        # built with the continuation's largest step then, 0.5: what
+        # `make library PRESET=library-edges GENT_STOP=1.0 MAX_INC=0.5` builds today
+        assert a["solver"]["max_increment"] == 0.5
+        edges = fe_config("library-edges", library_settings(gent_stop_fraction=1.0, max_increment=0.5))
         assert a["build"]["config_key"] == fingerprint(edges)
     assert a["geometry"]["length_m"] == pytest.approx(0.075)
     assert a["materials"]["ecoflex"]["shear_modulus_Pa"] == pytest.approx(19.43e3)
@@ -77,8 +79,9 @@ def test_curvature_at_fixed_volume_decreases_with_thickness(lib):
 def test_leave_one_out_error_within_target(lib):
     """Each interior thickness predicted from its two neighbours (twice the library's
     spacing, 0.71 mm) within 2 % of its range, over the range both neighbours cover.
-    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.29 %,
-    K 1.05 % (0.30 % and 1.39 % before the inertia correction, over a shorter range); on
+    Measured on the shipped 8-thickness library (one mesh mapped onto every t): P 0.36 %,
+    K 0.96 % (the twenty-sixth session's build; the `library-plain` build before it: 0.29 %
+    and 1.05 %, and 0.30 % and 1.39 % before the inertia correction); on
     the edges library P 0.31 %, K 0.92 % (0.35 % and 0.95 % on its twelfth-session build,
     to dV = 20.97 at most; the 22-thickness library meshed per thickness of the third
     session: P 1.16 %, K 4.37 %)."""
@@ -90,8 +93,8 @@ def test_leave_one_out_error_within_target(lib):
 def test_raw_points_resolve_each_curve_in_volume(lib):
     """The volume direction's counterpart of leave-one-out: each curve's PCHIP through
     every other valid raw point (twice the solver's spacing, up to 1.0 in dV) predicts the
-    points left out within 1 % of the row's range. Measured: P 0.30 %, K 0.30 % on the
-    default file, P 0.25 %, K 0.13 % on the edges file (the largest P errors at the
+    points left out within 1 % of the row's range. Measured: P 0.39 %, K 0.17 % on the
+    default file (P 0.30 %, K 0.30 % on the `library-plain` file before it), P 0.25 %, K 0.13 % on the edges file (the largest P errors at the
     plateau's knee near dV = 1.5). At the solver's own spacing the error is smaller still: a t = 2.9 mm
     `coarse` curve at max_increment 0.5 against one at 0.25 differs by at most 0.11 % in P
     and 0.06 % in K (docs/fe-convergence.md, "Twenty-third session")."""
@@ -113,7 +116,8 @@ def test_raw_points_resolve_each_curve_in_volume(lib):
 
 def test_one_mesh_topology_for_every_thickness(lib):
     """The smoothness in t comes from the mapped mesh: every curve has the same dofs."""
-    assert lib.attrs["mesh"]["parameters"]["reference_thickness_m"] == pytest.approx(1.5e-3)
+    preset = PRESETS[lib.attrs["mesh"]["preset"]]  # `library`: meshed at 2.75 mm, `library-edges` at 1.5
+    assert lib.attrs["mesh"]["parameters"]["reference_thickness_m"] == pytest.approx(preset.reference_thickness_m)
     assert len({c.meta["n_dofs"] for c in lib.raw}) == 1
 
 
@@ -167,6 +171,6 @@ def test_report_tells_the_gent_check_from_a_newton_failure_near_the_lock():
 
     lib = read_library(SHIPPED)
     texts = {round(c.thickness_m * 1e3, 3): stop_text(c) for c in lib.raw}
-    assert texts[4.0] == "gent_limit (Newton failed near the lock, 0.962)"
-    assert texts[3.643] == "gent_limit (Gent check, 0.9801)"
-    assert texts[1.5] == "curvature_reached"
+    assert texts[4.0] == "gent_limit (Newton failed near the lock, 0.970)"
+    assert texts[3.643] == "gent_limit (Newton failed near the lock, 0.962)"
+    assert texts[3.286] == "gent_limit (Gent check, 0.9805)"
