@@ -53,8 +53,13 @@ def solver_overrides(args) -> dict:
     raises `UsageError` naming a bad one."""
     if args.max_dv is not None and not (0 < args.max_dv < float("inf")):
         raise UsageError(f"--max-dv must be finite and > 0 (got {args.max_dv:g})")
-    if args.max_increment is not None and not (0.05 <= args.max_increment < float("inf")):
-        raise UsageError(f"--max-increment must be finite and >= 0.05, the first step (got {args.max_increment:g})")
+    if args.max_increment is not None:
+        from .solver import InflationSettings
+
+        first = InflationSettings.initial_increment  # the settings need max_increment >= it
+        if not first <= args.max_increment < float("inf"):
+            raise UsageError(f"--max-increment must be finite and >= {first:g}, the first step "
+                             f"(got {args.max_increment:g})")
     if args.gent_stop is not None and not (0 < args.gent_stop <= 1):
         raise UsageError(f"--gent-stop must lie in (0, 1] (got {args.gent_stop:g})")
     rescue_limit = _rescue_gent_limit(args.rescue_gent_limit)
