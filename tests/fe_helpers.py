@@ -3,6 +3,9 @@ committed coarse actuator at a small random state."""
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import skfem as fem
 
@@ -53,3 +56,12 @@ def coarse_actuator_at_random_state(seed: int, pressures: bool = True):
     if pressures:
         z[pb.n_u:pb.pc_index] = 1e3 * rng.standard_normal(pb.n_p)
     return pb, z
+
+
+def load_bench_script(name: str):
+    """The module of ``bench/<name>.py`` (the benchmarks are scripts, not a package)."""
+    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

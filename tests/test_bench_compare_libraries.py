@@ -2,24 +2,18 @@
 the rebuilt edges library reaches the same states as the one it replaced."""
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from actuator_fe.constants import KAPPA_REF_PER_M, V0_M3
 from actuator_fe.library import synthetic_curves, write_library, write_synthetic_library
-
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "compare_libraries.py"
+from fe_helpers import load_bench_script
 
 
 @pytest.fixture(scope="module")
 def compare():
-    spec = importlib.util.spec_from_file_location("compare_libraries", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_bench_script("compare_libraries")
 
 
 def test_changes_are_measured_where_both_curves_go(tmp_path, compare, capsys):

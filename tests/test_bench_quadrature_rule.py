@@ -1,23 +1,18 @@
 """`bench/quadrature_rule.py`: the 8-point rule behind docs/fe-convergence.md's
 "Twenty-seventh session" measurement, and its swap into scikit-fem."""
 
-import importlib.util
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "quadrature_rule.py"
+from fe_helpers import load_bench_script
 
 
 @pytest.fixture(scope="module")
 def qr():
-    spec = importlib.util.spec_from_file_location("quadrature_rule", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_bench_script("quadrature_rule")
 
 
 def test_the_rule_is_positive_interior_and_exact_to_degree_three_but_not_four(qr):
