@@ -106,14 +106,18 @@ def assembly_times(preset: str, thickness_mm: float, order: int, rule, repeat: i
     fns = {}
     for q, pb in problems.items():
         ev = pb.evaluate(z, v, tangent=False)
-        blocks = [b for part, pts in zip(pb.parts, ev.points) for b in pb._material_blocks(part, *pts)]
         cav = pb._cavity_args(pb.nodal_displacement(z))
-        _, g, hu = cavity_terms(*cav, order=2, pairs=pb.cav_pairs, scale=-z[pb.pc_index])
-        blocks += [hu, -g.reshape(pb.cav_udofs.shape)]
-        fns[f"kernels{q}"] = (lambda: None, lambda pb=pb, ev=ev: [pb._material_blocks(part, *pts)
-                                                                    for part, pts in zip(pb.parts, ev.points)])
-        fns[f"cavity{q}"] = (lambda: None, lambda pb=pb, cav=cav: cavity_terms(
-            *cav, order=2, pairs=pb.cav_pairs, scale=-z[pb.pc_index]))
+
+        def kernels(pb=pb, ev=ev):
+            return [b for part, pts in zip(pb.parts, ev.points) for b in pb._material_blocks(part, *pts)]
+
+        def cavity(pb=pb, cav=cav):
+            return cavity_terms(*cav, order=2, pairs=pb.cav_pairs, scale=-z[pb.pc_index])
+
+        _, g, hu = cavity()
+        blocks = kernels() + [hu, -g.reshape(pb.cav_udofs.shape)]  # as `MixedProblem.with_tangent` sums them
+        fns[f"kernels{q}"] = (lambda: None, kernels)
+        fns[f"cavity{q}"] = (lambda: None, cavity)
         fns[f"scatter{q}"] = (lambda: None, lambda pb=pb, blocks=blocks: pb.pattern.assemble(blocks))
         fns[f"residual{q}"] = (lambda: None, lambda pb=pb: pb.evaluate(z, v, tangent=False))
     best = _best(fns, repeat)
@@ -160,11 +164,11 @@ def main(argv=None) -> int:
     for preset in args.presets:
         r = assembly_times(preset, args.thickness, order, (pts, w), args.repeat)
         print(f"{preset} ({r['dofs']} dofs; residual changed by {r['residual_change']:.1e} relative)")
-        for part in ("kernels", "cavity", "scatter", "residual"):
+        parts = ("kernels", "cavity", "scatter", "residual")
+        for part in parts:
             print(f"  {part:9s} 14 points {r[part + '14'] * 1e3:8.2f} ms   8 points {r[part + '8'] * 1e3:8.2f} ms"
                   f"   ratio {r[part + '8'] / r[part + '14']:.3f}")
-        full14 = sum(r[k + "14"] for k in ("kernels", "cavity", "scatter", "residual"))
-        full8 = sum(r[k + "8"] for k in ("kernels", "cavity", "scatter", "residual"))
+        full14, full8 = (sum(r[part + q] for part in parts) for q in ("14", "8"))
         print(f"  tangent + one residual: {full14 * 1e3:.2f} ms against {full8 * 1e3:.2f} ms, "
               f"saving {(full14 - full8) * 1e3:.2f} ms per Newton iteration")
     if args.curve:
