@@ -231,11 +231,14 @@ class SymmetricSolver:
         U = self._upper[slot]
         return U @ x + U.T @ x - self._diagonal[slot].reshape((-1,) + (1,) * (x.ndim - 1)) * x
 
-    def solve(self, rhs: np.ndarray, slot: int = 0) -> np.ndarray:
-        """Solve with the factors of ``slot``; ``rhs`` shape (n,) or (n, k)."""
+    def solve(self, rhs: np.ndarray, slot: int = 0, refine: bool = True) -> np.ndarray:
+        """Solve with the factors of ``slot``; ``rhs`` shape (n,) or (n, k). Without
+        ``refine`` the solve is not refined (`refine_steps` is skipped): for a matrix
+        that only approximates the one wanted, such as a chord step's stale tangent,
+        whose error is far above single precision's."""
         t0 = time.perf_counter()
         x = self._solve_once(rhs, slot)
-        for _ in range(self.refine_steps):
+        for _ in range(self.refine_steps if refine else 0):
             x = x + self._solve_once(rhs - self._matvec(x, slot), slot)
             self.n_refine += 1
         self.solve_time_s += time.perf_counter() - t0

@@ -275,6 +275,15 @@ class InflationSettings:
         `coarse` curve, but on two threads the rounding varies from run to run, which
         near a snap can change the path and where a curve stops. Rounding only, so it
         is left out of the configuration key (as the thread count is).
+    refine_stale_solves : bool
+        False (default since the twenty-eighth session): only the solves with the
+        current tangent's factors are refined; a chord step (or a modified Newton step)
+        solves once with its stale factors, whose error against the Newton step is far
+        above single precision's, so refining it towards the stale matrix's solution
+        bought nothing. True: every solve refined (the solver before). The `coarse`
+        curve at t = 2.9 mm takes the same iterations and factorisations either way
+        (393 and 328), with 113 solves fewer refined (docs/fe-convergence.md). Rounding
+        only, so it is left out of the configuration key.
     volume_scale_m3 : float or None
         Normalisation of volumes [m^3]; None: the undeformed full cavity volume.
     """
@@ -320,6 +329,7 @@ class InflationSettings:
     linear_solver: str = "auto"
     factor_precision: str = "single"
     reproducible: bool = True
+    refine_stale_solves: bool = False
     volume_scale_m3: float | None = None
 
     def parameters(self) -> dict:
@@ -355,7 +365,7 @@ class InflationSettings:
             del out["inertia_correction"]
         if out["factor_precision"] == "double":
             del out["factor_precision"]
-        del out["reproducible"]  # rounding only, like the thread count
+        del out["reproducible"], out["refine_stale_solves"]  # rounding only, like the thread count
         return out
 
     def __post_init__(self):
@@ -433,8 +443,9 @@ class InflationSettings:
         if self.factor_precision not in ("double", "single"):
             raise ValueError("InflationSettings: `factor_precision` must be 'double' or 'single', "
                              f"got {self.factor_precision!r}")
-        if not isinstance(self.reproducible, bool):
-            raise ValueError(f"InflationSettings: `reproducible` must be True or False, got {self.reproducible!r}")
+        for name in ("reproducible", "refine_stale_solves"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"InflationSettings: `{name}` must be True or False, got {getattr(self, name)!r}")
         if self.volume_scale_m3 is not None and not (self.volume_scale_m3 > 0):
             raise ValueError("InflationSettings: `volume_scale_m3` must be > 0 or None")
 
@@ -761,7 +772,10 @@ class _Newton:
                 shifted_run = shifted_run + 1 if shifted else 0
             elif not modified:  # a chord step
                 self.n_chord += 1
-            dz = self.solver.solve(-ev.residual, slot=slot)
+            # a step on stale factors (chord, modified Newton) is as far from the Newton
+            # step as the tangent has moved: refining it towards the stale matrix's
+            # solution buys nothing (unless `refine_stale_solves`)
+            dz = self.solver.solve(-ev.residual, slot=slot, refine=fresh or s.refine_stale_solves)
             self.n_iterations += 1
             alpha, accepted, evt, rnt, why = 1.0, False, None, np.inf, ""
             search = s.snap_line_search if snapping and s.snap_line_search != "residual" else s.line_search

@@ -104,6 +104,9 @@ def test_single_precision_factors_are_refined_in_double():
     assert relres[2] < 1e-2 * relres[1] and relres[3] < 1e-11
     assert refined.n_refine == 1 and three.n_refine == 3
     assert raw.inertia() == refined.inertia() == double.inertia()
+    # refine=False (a chord step's solve) is the unrefined solve, and is not counted as refined
+    np.testing.assert_array_equal(three.solve(b, refine=False), raw.solve(b))
+    assert three.n_refine == 3 and three.n_solve == 2
     # a new analysis (another pattern) and a second factor set work in single precision too
     refined.factor(upper, slot=1)
     np.testing.assert_allclose(refined.solve(b, slot=1), refined.solve(b), rtol=1e-9, atol=1e-12)

@@ -167,10 +167,35 @@ def test_single_precision_factors_trace_the_double_precision_curve():
     single = inflate(tm, {"solid": _material("gent")}, s)
     double = inflate(tm, {"solid": _material("gent")}, replace(s, factor_precision="double"))
     assert single.success and double.success
-    assert single.timings["n_refine_steps"] == single.timings["n_solve"] > 0
+    # the chord steps' solves (stale factors) are not refined, every other one is
+    assert single.timings["n_chord_iterations"] > 0
+    assert single.timings["n_refine_steps"] == single.timings["n_solve"] - single.timings["n_chord_iterations"] > 0
     assert double.timings["n_refine_steps"] == 0
     np.testing.assert_allclose(single.volume_change_m3, double.volume_change_m3, rtol=1e-12)
     np.testing.assert_allclose(single.pressure_Pa, double.pressure_Pa, rtol=1e-6)
     np.testing.assert_array_equal(single.newton_iterations, double.newton_iterations)
     assert s.parameters()["factor_precision"] == "single"
     assert "factor_precision" not in replace(s, factor_precision="double").parameters()
+
+
+def test_refining_the_chord_steps_changes_rounding_only():
+    """Refining the chord steps' solves too (``refine_stale_solves``, the solver before
+    the twenty-eighth session) takes the same steps and iterations to the same states:
+    a stale tangent's solve is no closer to the Newton step for being refined. The
+    setting is left out of the configuration key."""
+    from actuator_fe.linsolve import pardiso_available
+
+    if not pardiso_available():
+        pytest.skip("pypardiso/MKL not installed")
+    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
+    s = replace(SETTINGS, max_volume_change=3.0)
+    chord_once = inflate(tm, {"solid": _material("gent")}, s)
+    every = inflate(tm, {"solid": _material("gent")}, replace(s, refine_stale_solves=True))
+    assert chord_once.success and every.success
+    assert every.timings["n_refine_steps"] == every.timings["n_solve"]
+    assert chord_once.timings["n_refine_steps"] < every.timings["n_refine_steps"]
+    np.testing.assert_array_equal(chord_once.newton_iterations, every.newton_iterations)
+    np.testing.assert_allclose(chord_once.volume_change_m3, every.volume_change_m3, rtol=1e-12)
+    np.testing.assert_allclose(chord_once.pressure_Pa, every.pressure_Pa, rtol=1e-6)
+    assert "refine_stale_solves" not in s.parameters()
+    assert s.parameters() == replace(s, refine_stale_solves=True).parameters()
