@@ -61,11 +61,11 @@ class SymmetricSolver:
     refine_steps : int or None
         Iterative refinement steps of every solve but those with ``refine=False``, with
         the residual of the full symmetric matrix in double precision (the bordered
-        matrix mixes scales of 1e-9 to 1e6). None: 0 in double precision, 1 in single. (Single-precision factors
-        solve the actuator's tangent to a relative residual of about 3e-6, and three
-        steps took it to 3e-12; Newton needs far less than double precision, and with
-        one step it took the same iterations as in double precision on `coarse`,
-        docs/fe-convergence.md.)
+        matrix mixes scales of 1e-9 to 1e6). None: 0 in double precision, 1 in single.
+        (Single-precision factors solve the actuator's tangent to a relative residual
+        of about 3e-6, and three steps took it to 3e-12; Newton needs far less than
+        double precision, and with one step it took the same iterations as in double
+        precision on `coarse`, docs/fe-convergence.md.)
     precision : {'double', 'single'}
         Arithmetic of PARDISO's factorisation and solves (its ``iparm(28)``); the
         inertia is that of the single-precision factors. SuperLU always factors in

@@ -180,9 +180,8 @@ def test_single_precision_factors_trace_the_double_precision_curve():
 
 def test_refining_the_chord_steps_changes_rounding_only():
     """Refining the chord steps' solves too (``refine_stale_solves``, the solver before
-    the twenty-eighth session) takes the same steps and iterations to the same states:
-    a stale tangent's solve is no closer to the Newton step for being refined. The
-    setting is left out of the configuration key."""
+    the twenty-eighth session) takes the same steps and iterations to the same states,
+    with more solves refined. The setting is left out of the configuration key."""
     from actuator_fe.linsolve import pardiso_available
 
     if not pardiso_available():
