@@ -154,17 +154,24 @@ def test_superlu_fallback_gives_the_pardiso_curve():
         np.testing.assert_allclose(r.pressure_Pa, ref.pressure_Pa, rtol=1e-6)
 
 
-def test_single_precision_factors_trace_the_double_precision_curve():
-    """The default single-precision factors (refined once in double) give the curve of
-    double-precision factors: the same steps, and states equal to the residual
-    tolerance; 'double' is the older solver's key."""
+@pytest.fixture(scope="module")
+def gent_default_solver():
+    """The level-1 Gent shell to dV = 3 with the solver's default linear algebra
+    (PARDISO's single-precision factors): (mesh, settings, curve)."""
     from actuator_fe.linsolve import pardiso_available
 
     if not pardiso_available():
         pytest.skip("pypardiso/MKL not installed")
     tm = load_committed_mesh("shell_octant_ratio1.5_level1")
     s = replace(SETTINGS, max_volume_change=3.0)
-    single = inflate(tm, {"solid": _material("gent")}, s)
+    return tm, s, inflate(tm, {"solid": _material("gent")}, s)
+
+
+def test_single_precision_factors_trace_the_double_precision_curve(gent_default_solver):
+    """The default single-precision factors (refined once in double) give the curve of
+    double-precision factors: the same steps, and states equal to the residual
+    tolerance; 'double' is the older solver's key."""
+    tm, s, single = gent_default_solver
     double = inflate(tm, {"solid": _material("gent")}, replace(s, factor_precision="double"))
     assert single.success and double.success
     # the chord steps' solves (stale factors) are not refined, every other one is
@@ -178,17 +185,11 @@ def test_single_precision_factors_trace_the_double_precision_curve():
     assert "factor_precision" not in replace(s, factor_precision="double").parameters()
 
 
-def test_refining_the_chord_steps_changes_rounding_only():
+def test_refining_the_chord_steps_changes_rounding_only(gent_default_solver):
     """Refining the chord steps' solves too (``refine_stale_solves``, the solver before
     the twenty-eighth session) takes the same steps and iterations to the same states,
     with more solves refined. The setting is left out of the configuration key."""
-    from actuator_fe.linsolve import pardiso_available
-
-    if not pardiso_available():
-        pytest.skip("pypardiso/MKL not installed")
-    tm = load_committed_mesh("shell_octant_ratio1.5_level1")
-    s = replace(SETTINGS, max_volume_change=3.0)
-    chord_once = inflate(tm, {"solid": _material("gent")}, s)
+    tm, s, chord_once = gent_default_solver
     every = inflate(tm, {"solid": _material("gent")}, replace(s, refine_stale_solves=True))
     assert chord_once.success and every.success
     assert every.timings["n_refine_steps"] == every.timings["n_solve"]
