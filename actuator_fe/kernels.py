@@ -92,95 +92,169 @@ def stiffness_uu(Aw: np.ndarray, grads: np.ndarray) -> np.ndarray:
     return _stiffness_uu_numba(np.ascontiguousarray(Aw), np.ascontiguousarray(grads))
 
 
+#: Elements per SIMD batch of `mixed_tangent`: its sums run over the batch's elements
+#: in the innermost loop, which LLVM vectorises (from 16 on: shorter loops count as too
+#: short for its runtime alias checks).
+LANES = 32
+
+
 if numba is not None:
+    _U = np.uint64  # unsigned offsets: numba adds no negative-index wraparound to them
+
     # fastmath without nnan/ninf: contraction and reassociation only (the rounding
     # differs from the plain loops by a few ulp; the results stay deterministic)
     @numba.njit(cache=True, fastmath={"contract", "reassoc", "arcp", "nsz"})
-    def _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, e0, e1, Kuu_out, Kup_out):  # pragma: no cover
+    def _mixed_tangent_batches(F, p, d1, d2, w, grads, pvalues, iu, ju, b0, b1, Kuu_out, Kup_out):  # pragma: no cover
         # The tangent dP_cJ/dF_dL contracted with the gradients in closed form: with
         # b_nc = g_n . F_c, h_nc = g_n . F^-T_c (rows c of F and F^-T) and
         # gg_nm = g_n . g_m, block (n c, m d) of the element matrix is, per point,
         #   u_nc b_md + v_nc h_md + beta h_nd h_mc + 2 c1 gg_nm delta_cd
         # (u, v linear in b, h), so no 3x3x3x3 tangent is formed; see mixed_tangent.
+        # Every array below holds one value per element of a batch of LANES (the last
+        # index), so each arithmetic loop runs over the batch; a missing element of the
+        # last batch repeats the last element.
+        L = LANES
+        LL = _U(LANES)
+        E = grads.shape[2]
         Q = grads.shape[3]
         npair = iu.shape[0]
-        K = np.empty((30, 30))
-        Kup = np.empty((30, 4))
-        FiT = np.empty((3, 3))
-        cof = np.empty((3, 3))
-        f = np.empty((3, 3))
-        g = np.empty((10, 3))
-        b = np.empty(30)
-        h = np.empty(30)
-        u = np.empty(30)
-        v = np.empty(30)
-        gg = np.empty(10)
-        for e in range(e0, e1):
-            K[:, :] = 0.0
-            Kup[:, :] = 0.0
-            for q in range(Q):
+        K = np.empty(900 * L)  # (30, 30, L): rows of the block upper triangle of nodes
+        Kup = np.empty(120 * L)  # (30, 4, L)
+        Ft = np.empty((9, Q, L))
+        Gt = np.empty((30, Q, L))
+        Pt = np.empty((4, Q, L))
+        wt = np.empty((Q, L))
+        d1t = np.empty((Q, L))
+        d2t = np.empty((Q, L))
+        pt = np.empty((Q, L))
+        FiT = np.empty((9, L))
+        Jv = np.empty(L)
+        I1v = np.empty(L)
+        av = np.empty(L)
+        b = np.empty(30 * L)
+        h = np.empty(30 * L)
+        u = np.empty(30 * L)
+        v = np.empty(30 * L)
+        g = np.empty(30 * L)
+        gg = np.empty(10 * L)
+        mbb = np.empty(L)
+        mbh = np.empty(L)
+        mhh = np.empty(L)
+        beta = np.empty(L)
+        c2 = np.empty(L)
+        sv = np.empty(L)
+        three, thirty, ten, four = _U(3), _U(30), _U(10), _U(4)
+        for bt in range(b0, b1):
+            e0 = bt * L
+            for lane in range(L):  # the batch's point data, lanes last
+                e = min(e0 + lane, E - 1)
                 for i in range(3):
                     for j in range(3):
-                        f[i, j] = F[i, j, e, q]
-                _cofactor_into(f, cof)
-                J = f[0, 0] * cof[0, 0] + f[0, 1] * cof[0, 1] + f[0, 2] * cof[0, 2]
-                inv_J = 1.0 / J
-                I1 = 0.0
-                for i in range(3):
-                    for j in range(3):
-                        FiT[i, j] = cof[i, j] * inv_J
-                        I1 += f[i, j] * f[i, j]
-                a = 1.0 / np.cbrt(J) ** 2
-                wq = w[e, q]
-                c1 = a * d1[e, q] * wq
-                s2 = d2[e, q] * wq * a * a
-                cp = p[e, q] * J * wq
-                # c2 D(x)D with D = a (2 F - 2/3 I1 F^-T), the F(x)F^-T terms and the
-                # F^-T(x)F^-T terms, written in b and h
-                mbb = 4.0 * s2
-                mbh = -(4.0 / 3.0) * (s2 * I1 + c1)
-                mhh = (4.0 / 9.0) * I1 * (s2 * I1 + c1) + cp
-                beta = (2.0 / 3.0) * c1 * I1 - cp  # the F^-T_cL F^-T_dJ term
+                        for q in range(Q):
+                            Ft[3 * i + j, q, lane] = F[i, j, e, q]
                 for n in range(10):
-                    g0 = grads[n, 0, e, q]
-                    g1 = grads[n, 1, e, q]
-                    g2 = grads[n, 2, e, q]
-                    g[n, 0] = g0
-                    g[n, 1] = g1
-                    g[n, 2] = g2
                     for c in range(3):
-                        bi = g0 * f[c, 0] + g1 * f[c, 1] + g2 * f[c, 2]
-                        hi = g0 * FiT[c, 0] + g1 * FiT[c, 1] + g2 * FiT[c, 2]
-                        b[3 * n + c] = bi
-                        h[3 * n + c] = hi
-                        u[3 * n + c] = mbb * bi + mbh * hi
-                        v[3 * n + c] = mbh * bi + mhh * hi
+                        for q in range(Q):
+                            Gt[3 * n + c, q, lane] = grads[n, c, e, q]
+                for a in range(4):
+                    for q in range(Q):
+                        Pt[a, q, lane] = pvalues[a, e, q]
+                for q in range(Q):
+                    wt[q, lane] = w[e, q]
+                    d1t[q, lane] = d1[e, q]
+                    d2t[q, lane] = d2[e, q]
+                    pt[q, lane] = p[e, q]
+            K[:] = 0.0
+            Kup[:] = 0.0
+            for q in range(Q):
+                for lane in range(L):  # F^-T = cof(F) / J (the formula of `cofactor_into`)
+                    f0, f1, f2 = Ft[0, q, lane], Ft[1, q, lane], Ft[2, q, lane]
+                    f3, f4, f5 = Ft[3, q, lane], Ft[4, q, lane], Ft[5, q, lane]
+                    f6, f7, f8 = Ft[6, q, lane], Ft[7, q, lane], Ft[8, q, lane]
+                    k0 = f4 * f8 - f5 * f7
+                    k1 = f5 * f6 - f3 * f8
+                    k2 = f3 * f7 - f4 * f6
+                    J = f0 * k0 + f1 * k1 + f2 * k2
+                    inv_J = 1.0 / J
+                    FiT[0, lane] = k0 * inv_J
+                    FiT[1, lane] = k1 * inv_J
+                    FiT[2, lane] = k2 * inv_J
+                    FiT[3, lane] = (f2 * f7 - f1 * f8) * inv_J
+                    FiT[4, lane] = (f0 * f8 - f2 * f6) * inv_J
+                    FiT[5, lane] = (f1 * f6 - f0 * f7) * inv_J
+                    FiT[6, lane] = (f1 * f5 - f2 * f4) * inv_J
+                    FiT[7, lane] = (f2 * f3 - f0 * f5) * inv_J
+                    FiT[8, lane] = (f0 * f4 - f1 * f3) * inv_J
+                    I1v[lane] = (f0 * f0 + f1 * f1 + f2 * f2 + f3 * f3 + f4 * f4 + f5 * f5
+                                 + f6 * f6 + f7 * f7 + f8 * f8)
+                    Jv[lane] = J
+                for lane in range(L):  # a call: kept out of the vectorised loops
+                    r = np.cbrt(Jv[lane])
+                    av[lane] = 1.0 / (r * r)
+                for lane in range(L):
+                    J, a, I1, wq = Jv[lane], av[lane], I1v[lane], wt[q, lane]
+                    c1 = a * d1t[q, lane] * wq
+                    s2 = d2t[q, lane] * wq * a * a
+                    cp = pt[q, lane] * J * wq
+                    # c2 D(x)D with D = a (2 F - 2/3 I1 F^-T), the F(x)F^-T terms and the
+                    # F^-T(x)F^-T terms, written in b and h
+                    mbb[lane] = 4.0 * s2
+                    mbh[lane] = -(4.0 / 3.0) * (s2 * I1 + c1)
+                    mhh[lane] = (4.0 / 9.0) * I1 * (s2 * I1 + c1) + cp
+                    beta[lane] = (2.0 / 3.0) * c1 * I1 - cp  # the F^-T_cL F^-T_dJ term
+                    c2[lane] = 2.0 * c1
+                    sv[lane] = J * wq
                 for n in range(10):
-                    hn0 = h[3 * n]
-                    hn1 = h[3 * n + 1]
-                    hn2 = h[3 * n + 2]
-                    for m in range(n, 10):
-                        gg[m] = 2.0 * c1 * (g[n, 0] * g[m, 0] + g[n, 1] * g[m, 1] + g[n, 2] * g[m, 2])
                     for c in range(3):
                         i = 3 * n + c
-                        ui = u[i]
-                        vi = v[i]
-                        for m in range(n, 10):  # row node <= column node: computed
-                            j = 3 * m
-                            bh = beta * h[j + c]
-                            K[i, j] += ui * b[j] + vi * h[j] + bh * hn0
-                            K[i, j + 1] += ui * b[j + 1] + vi * h[j + 1] + bh * hn1
-                            K[i, j + 2] += ui * b[j + 2] + vi * h[j + 2] + bh * hn2
-                            K[i, j + c] += gg[m]
+                        for lane in range(L):
+                            g0, g1, g2 = Gt[3 * n, q, lane], Gt[3 * n + 1, q, lane], Gt[3 * n + 2, q, lane]
+                            bi = g0 * Ft[3 * c, q, lane] + g1 * Ft[3 * c + 1, q, lane] + g2 * Ft[3 * c + 2, q, lane]
+                            hi = g0 * FiT[3 * c, lane] + g1 * FiT[3 * c + 1, lane] + g2 * FiT[3 * c + 2, lane]
+                            b[i * L + lane] = bi
+                            h[i * L + lane] = hi
+                            u[i * L + lane] = mbb[lane] * bi + mbh[lane] * hi
+                            v[i * L + lane] = mbh[lane] * bi + mhh[lane] * hi
+                            g[i * L + lane] = Gt[i, q, lane]
+                for n in range(ten):
+                    on = three * n * LL
+                    for m in range(n, ten):
+                        om = three * m * LL
+                        for lane in range(LL):
+                            gg[m * LL + lane] = c2[lane] * (g[on + lane] * g[om + lane]
+                                                            + g[on + LL + lane] * g[om + LL + lane]
+                                                            + g[on + LL + LL + lane] * g[om + LL + LL + lane])
+                    for c in range(three):
+                        i = three * n + c
+                        oi = i * LL
+                        for m in range(n, ten):  # row node <= column node: computed
+                            j = three * m
+                            oj = j * LL
+                            oc = (j + c) * LL
+                            k0 = (i * thirty + j) * LL
+                            for lane in range(LL):
+                                ui, vi, bh = u[oi + lane], v[oi + lane], beta[lane] * h[oc + lane]
+                                K[k0 + lane] += ui * b[oj + lane] + vi * h[oj + lane] + bh * h[on + lane]
+                                K[k0 + LL + lane] += (ui * b[oj + LL + lane] + vi * h[oj + LL + lane]
+                                                      + bh * h[on + LL + lane])
+                                K[k0 + LL + LL + lane] += (ui * b[oj + LL + LL + lane] + vi * h[oj + LL + LL + lane]
+                                                           + bh * h[on + LL + LL + lane])
+                            kc = k0 + c * LL
+                            og = m * LL
+                            for lane in range(LL):
+                                K[kc + lane] += gg[og + lane]
                         # coupling: cof_cJ dN_nJ N_a w = J h_nc N_a w
-                        s = J * wq * h[i]
-                        for bb in range(4):
-                            Kup[i, bb] += s * pvalues[bb, e, q]
-            for k in range(npair):
-                Kuu_out[e, k] = K[iu[k], ju[k]]
-            for i in range(30):
-                for bb in range(4):
-                    Kup_out[e, i, bb] = Kup[i, bb]
+                        for a in range(four):
+                            oa = (i * four + a) * LL
+                            for lane in range(LL):
+                                Kup[oa + lane] += sv[lane] * h[oi + lane] * Pt[a, q, lane]
+            for lane in range(min(L, E - e0)):
+                e = e0 + lane
+                for k in range(npair):
+                    Kuu_out[e, k] = K[(iu[k] * 30 + ju[k]) * L + lane]
+                for i in range(30):
+                    for a in range(4):
+                        Kup_out[e, i, a] = Kup[(4 * i + a) * L + lane]
 
     # the kernel is a global here, not an argument: numba cannot cache a function that
     # takes another compiled function as an argument (it then recompiled this driver in
@@ -188,13 +262,13 @@ if numba is not None:
     @numba.njit(cache=True, parallel=True)
     def _mixed_tangent_numba(F, p, d1, d2, w, grads, pvalues, iu, ju):  # pragma: no cover
         E = grads.shape[2]
-        npair = iu.shape[0]
-        Kup_out = np.zeros((E, 30, 4))
-        Kuu_out = np.zeros((E, npair))
-        chunk = 64  # elements per task: scratch arrays are allocated once per chunk
-        for c in numba.prange((E + chunk - 1) // chunk):
-            _mixed_tangent_range(F, p, d1, d2, w, grads, pvalues, iu, ju, c * chunk, min(E, (c + 1) * chunk),
-                                 Kuu_out, Kup_out)
+        nb = (E + LANES - 1) // LANES
+        Kuu_out = np.empty((E, iu.shape[0]))
+        Kup_out = np.empty((E, 30, 4))
+        per = 2  # batches per task: scratch arrays are allocated once per task
+        for t in numba.prange((nb + per - 1) // per):
+            _mixed_tangent_batches(F, p, d1, d2, w, grads, pvalues, iu, ju, t * per, min(nb, (t + 1) * per),
+                                   Kuu_out, Kup_out)
         return Kuu_out, Kup_out
 
 
@@ -208,8 +282,9 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     ``h_nc = dN_n . F^-T_c``) or with each other, so a block entry costs three
     multiply-adds per point instead of the two-stage contraction of a 3x3x3x3
     tensor (0.58-0.61x the time of that kernel on the `library` Ecoflex part, same
-    results to 5e-16; `make bench-assembly` times both). The numpy path stores the
-    tangent: `point_response`.
+    results to 5e-16; `make bench-assembly` times both). The sums run over batches of
+    `LANES` elements in their innermost loops, which the compiler vectorises. The
+    numpy path stores the tangent: `point_response`.
 
     Parameters
     ----------

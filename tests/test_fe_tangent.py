@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from actuator_fe.assembly import MixedProblem
-from actuator_fe.kernels import HAVE_NUMBA
-from actuator_fe.materials import Gent, NeoHookean
+from actuator_fe.kernels import HAVE_NUMBA, LANES, mixed_tangent, stiffness_uu
+from actuator_fe.materials import Gent, NeoHookean, point_response
 from fe_helpers import coarse_actuator_at_random_state, cube_patch
 
 
@@ -98,6 +98,38 @@ def test_fused_kernel_equals_numpy_path():
     assert np.abs((a - b).toarray()).max() < 1e-12 * np.abs(b.toarray()).max()
     assert np.abs(ea.residual - eb.residual).max() < 1e-12 * np.abs(eb.residual).max()
     assert abs(ea.volume - eb.volume) < 1e-13 * abs(eb.volume)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled kernel needs numba")
+@pytest.mark.parametrize("n_elements", [1, LANES - 1, LANES, LANES + 1, 3 * LANES + 5])
+def test_batched_tangent_kernel_gives_each_element_its_own_block(n_elements):
+    """`mixed_tangent` runs over batches of `LANES` elements: whatever the element
+    count (a partial last batch included), each element gets the block of the numpy
+    path (`point_response` and `stiffness_uu`), and an element's block does not depend
+    on its position in a batch (the elements reversed give the rows reversed, bit for
+    bit)."""
+    rng = np.random.default_rng(n_elements)
+    E, Q = n_elements, 5
+    F = np.eye(3)[:, :, None, None] + 0.15 * rng.standard_normal((3, 3, E, Q))
+    p = rng.standard_normal((E, Q))
+    w = rng.uniform(0.5, 1.0, (E, Q))
+    grads = rng.standard_normal((10, 3, E, Q))
+    pvalues = rng.uniform(0.0, 1.0, (4, E, Q))
+    material = Gent(shear_modulus_Pa=1.0, locking_parameter=5.0)
+    i1bar = np.einsum("ij...,ij...->...", F, F) / np.cbrt(np.linalg.det(np.moveaxis(F, (0, 1), (-2, -1)))) ** 2
+    _, d1, d2 = material.energy_derivatives(i1bar)
+    assert np.all(d2 > 0)  # the Gent term is exercised
+    iu, ju = np.triu_indices(30)
+    kuu, kup = mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju)
+    resp = point_response(material, F, p)
+    ref_uu = stiffness_uu(resp.tangent * w, grads)[:, iu, ju]
+    ref_up = np.einsum("cJeq,nJeq,aeq->enca", resp.cof * w, grads, pvalues).reshape(E, 30, 4)
+    assert kuu.shape == (E, iu.size) and kup.shape == (E, 30, 4)
+    assert np.abs(kuu - ref_uu).max() < 1e-12 * np.abs(ref_uu).max()
+    assert np.abs(kup - ref_up).max() < 1e-12 * np.abs(ref_up).max()
+    r = slice(None, None, -1)
+    kuu_r, kup_r = mixed_tangent(F[:, :, r], p[r], d1[r], d2[r], w[r], grads[:, :, r], pvalues[:, r], iu, ju)
+    assert np.array_equal(kuu_r, kuu[r]) and np.array_equal(kup_r, kup[r])
 
 
 def test_fused_residual_equals_numpy_path_at_a_large_deformation():
