@@ -11,7 +11,10 @@ Measured on the coarse t = 2.9 mm actuator (24.5k unknowns, 2 cores, idle machin
 one tangent evaluation 0.093 s before, 0.060 s compiled on one thread, 0.053 s on
 two; one residual evaluation 0.023 s -> 0.014 s. Without numba the numpy einsums are
 used (same result). Since the seventh session the fused tangent contracts the
-material tangent in closed form instead of forming it (`mixed_tangent`).
+material tangent in closed form instead of forming it (`mixed_tangent`). Since the
+twenty-ninth session it runs over batches of `LANES` elements in its innermost loops,
+which LLVM vectorises: a tangent from kept point data took 0.68x (`coarse`) and 0.72x
+(`library`) the time on two threads (docs/fe-convergence.md).
 """
 
 from __future__ import annotations
@@ -141,7 +144,7 @@ if numba is not None:
         mbh = np.empty(L)
         mhh = np.empty(L)
         beta = np.empty(L)
-        c2 = np.empty(L)
+        twice_c1 = np.empty(L)
         sv = np.empty(L)
         three, thirty, ten, four = _U(3), _U(30), _U(10), _U(4)
         for bt in range(b0, b1):
@@ -156,9 +159,9 @@ if numba is not None:
                     for c in range(3):
                         for q in range(Q):
                             Gt[3 * n + c, q, lane] = grads[n, c, e, q]
-                for a in range(4):
+                for fa in range(4):
                     for q in range(Q):
-                        Pt[a, q, lane] = pvalues[a, e, q]
+                        Pt[fa, q, lane] = pvalues[fa, e, q]
                 for q in range(Q):
                     wt[q, lane] = w[e, q]
                     d1t[q, lane] = d1[e, q]
@@ -202,7 +205,7 @@ if numba is not None:
                     mbh[lane] = -(4.0 / 3.0) * (s2 * I1 + c1)
                     mhh[lane] = (4.0 / 9.0) * I1 * (s2 * I1 + c1) + cp
                     beta[lane] = (2.0 / 3.0) * c1 * I1 - cp  # the F^-T_cL F^-T_dJ term
-                    c2[lane] = 2.0 * c1
+                    twice_c1[lane] = 2.0 * c1
                     sv[lane] = J * wq
                 for n in range(10):
                     for c in range(3):
@@ -221,7 +224,7 @@ if numba is not None:
                     for m in range(n, ten):
                         om = three * m * LL
                         for lane in range(LL):
-                            gg[m * LL + lane] = c2[lane] * (g[on + lane] * g[om + lane]
+                            gg[m * LL + lane] = twice_c1[lane] * (g[on + lane] * g[om + lane]
                                                             + g[on + LL + lane] * g[om + LL + lane]
                                                             + g[on + LL + LL + lane] * g[om + LL + LL + lane])
                     for c in range(three):
@@ -244,17 +247,17 @@ if numba is not None:
                             for lane in range(LL):
                                 K[kc + lane] += gg[og + lane]
                         # coupling: cof_cJ dN_nJ N_a w = J h_nc N_a w
-                        for a in range(four):
-                            oa = (i * four + a) * LL
+                        for fa in range(four):
+                            oa = (i * four + fa) * LL
                             for lane in range(LL):
-                                Kup[oa + lane] += sv[lane] * h[oi + lane] * Pt[a, q, lane]
+                                Kup[oa + lane] += sv[lane] * h[oi + lane] * Pt[fa, q, lane]
             for lane in range(min(L, E - e0)):
                 e = e0 + lane
                 for k in range(npair):
                     Kuu_out[e, k] = K[(iu[k] * 30 + ju[k]) * L + lane]
                 for i in range(30):
-                    for a in range(4):
-                        Kup_out[e, i, a] = Kup[(4 * i + a) * L + lane]
+                    for fa in range(4):
+                        Kup_out[e, i, fa] = Kup[(4 * i + fa) * L + lane]
 
     # the kernel is a global here, not an argument: numba cannot cache a function that
     # takes another compiled function as an argument (it then recompiled this driver in
@@ -281,8 +284,8 @@ def mixed_tangent(F, p, d1, d2, w, grads, pvalues, iu, ju):
     gradients contracted with rows of F and F^-T (``b_nc = dN_n . F_c``,
     ``h_nc = dN_n . F^-T_c``) or with each other, so a block entry costs three
     multiply-adds per point instead of the two-stage contraction of a 3x3x3x3
-    tensor (0.58-0.61x the time of that kernel on the `library` Ecoflex part, same
-    results to 5e-16; `make bench-assembly` times both). The sums run over batches of
+    tensor (in the seventh session 0.58-0.61x the time of that kernel on the `library`
+    Ecoflex part, same results to 5e-16; `make bench-assembly` times both). The sums run over batches of
     `LANES` elements in their innermost loops, which the compiler vectorises. The
     numpy path stores the tangent: `point_response`.
 

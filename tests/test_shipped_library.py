@@ -173,4 +173,7 @@ def test_report_tells_the_gent_check_from_a_newton_failure_near_the_lock():
     texts = {round(c.thickness_m * 1e3, 3): stop_text(c) for c in lib.raw}
     assert texts[4.0] == "gent_limit (Newton failed near the lock, 0.970)"
     assert texts[3.643] == "gent_limit (Newton failed near the lock, 0.962)"
-    assert texts[3.286] == "gent_limit (Gent check, 0.9805)"
+    # the six thinner curves stop at the 0.98 check, each at the first point past it
+    for t_mm in (1.5, 1.857, 2.214, 2.571, 2.929, 3.286):
+        head, fraction = texts[t_mm].rstrip(")").rsplit(", ", 1)
+        assert head == "gent_limit (Gent check" and 0.98 <= float(fraction) < 0.981, texts[t_mm]
