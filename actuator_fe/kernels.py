@@ -138,7 +138,6 @@ if numba is not None:
         h = np.empty(30 * L)
         u = np.empty(30 * L)
         v = np.empty(30 * L)
-        g = np.empty(30 * L)
         gg = np.empty(10 * L)
         mbb = np.empty(L)
         mbh = np.empty(L)
@@ -170,7 +169,9 @@ if numba is not None:
             K[:] = 0.0
             Kup[:] = 0.0
             for q in range(Q):
-                for lane in range(L):  # F^-T = cof(F) / J (the formula of `cofactor_into`)
+                # F^-T = cof(F) / J: `cofactor_into`'s formula, written out per lane so that
+                # this loop over the batch vectorises
+                for lane in range(L):
                     f0, f1, f2 = Ft[0, q, lane], Ft[1, q, lane], Ft[2, q, lane]
                     f3, f4, f5 = Ft[3, q, lane], Ft[4, q, lane], Ft[5, q, lane]
                     f6, f7, f8 = Ft[6, q, lane], Ft[7, q, lane], Ft[8, q, lane]
@@ -218,15 +219,13 @@ if numba is not None:
                             h[i * L + lane] = hi
                             u[i * L + lane] = mbb[lane] * bi + mbh[lane] * hi
                             v[i * L + lane] = mbh[lane] * bi + mhh[lane] * hi
-                            g[i * L + lane] = Gt[i, q, lane]
                 for n in range(ten):
                     on = three * n * LL
                     for m in range(n, ten):
-                        om = three * m * LL
                         for lane in range(LL):
-                            gg[m * LL + lane] = twice_c1[lane] * (g[on + lane] * g[om + lane]
-                                                            + g[on + LL + lane] * g[om + LL + lane]
-                                                            + g[on + LL + LL + lane] * g[om + LL + LL + lane])
+                            gg[m * LL + lane] = twice_c1[lane] * (Gt[3 * n, q, lane] * Gt[3 * m, q, lane]
+                                                                  + Gt[3 * n + 1, q, lane] * Gt[3 * m + 1, q, lane]
+                                                                  + Gt[3 * n + 2, q, lane] * Gt[3 * m + 2, q, lane])
                     for c in range(three):
                         i = three * n + c
                         oi = i * LL
