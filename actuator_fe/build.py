@@ -593,17 +593,27 @@ def _terminate_workers(pool) -> None:
             proc.terminate()
 
 
+def connect_scheduler(address: str):
+    """A Dask client of the scheduler at ``address`` (``tcp://host:port``); BuildError
+    when dask.distributed is missing or the scheduler cannot be reached (30 s)."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise BuildError("--scheduler needs dask.distributed: pip install 'viscous-sequencing[dist]'") from exc
+    try:
+        return Client(address, timeout="30s")
+    except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address Dask can parse
+        raise BuildError(f"cannot reach the Dask scheduler {address!r}: {exc}") from None
+
+
 def _iterate_dask(task_fn, tasks, scheduler):
     """Yield (task, outcome) as tasks finish on a Dask distributed cluster."""
     try:
-        from distributed import Client, as_completed
+        from distributed import as_completed
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise BuildError("--scheduler needs dask.distributed: pip install 'viscous-sequencing[dist]'") from exc
     own = not hasattr(scheduler, "submit")
-    try:
-        client = Client(scheduler, timeout="30s") if own else scheduler
-    except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address Dask can parse
-        raise BuildError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+    client = connect_scheduler(scheduler) if own else scheduler
     try:
         futures = {}
         for rank, task in enumerate(tasks):  # the plan's start order, as priorities

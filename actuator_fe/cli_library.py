@@ -68,6 +68,9 @@ def _check_args(args, overrides: dict) -> None:
 
     if args.thickness is not None and not all(math.isfinite(t) and 1.5 <= t <= 4.0 for t in args.thickness):
         raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in args.thickness)})")
+    if args.thickness is not None and len(set(args.thickness)) != len(args.thickness):
+        twice = sorted({t for t in args.thickness if args.thickness.count(t) > 1})
+        raise UsageError(f"--thickness lists {' '.join(f'{t:g}' for t in twice)} more than once")
     if args.count is not None and args.count < 2:
         raise UsageError(f"--count must be >= 2 (got {args.count})")
     if args.grid < 3:
@@ -82,6 +85,12 @@ def _check_args(args, overrides: dict) -> None:
         raise UsageError(f"--out must name an .h5 file (got {args.out})")
     if out.is_dir():
         raise UsageError(f"--out {out} is a folder, not a library file")
+    if out.is_file():  # a rebuild replaces a library; anything else is someone's file
+        import h5py
+
+        if not h5py.is_hdf5(out):
+            raise UsageError(f"--out {out} exists and is not an HDF5 library file; "
+                             "remove it or choose another path")
     if args.schedule_from not in ("auto", "none"):
         if not Path(args.schedule_from).is_file():
             raise UsageError(f"--schedule-from: no such library file {args.schedule_from}")
@@ -164,6 +173,7 @@ def run(args) -> int:
     overrides = solver_overrides(args)
     _check_args(args, overrides)
     out = Path(args.out)
+    client = None  # the Dask client of --scheduler
     try:
         if args.from_parts:
             from .build import default_parts_dir, plan_from_parts
@@ -179,6 +189,10 @@ def run(args) -> int:
                               schedule_from={"auto": "auto", "none": None}.get(args.schedule_from,
                                                                                args.schedule_from))
         _guard_shipped(plan, args)
+        if args.scheduler is not None and not args.from_parts:  # reached before anything is written
+            from .build import connect_scheduler
+
+            client = connect_scheduler(args.scheduler)
         writable_folder(out.parent, f"--out {out}: its folder")
         if not args.no_figures:  # checked now, not after hours of FE
             figdir = _figures_folder(args, out)
@@ -190,10 +204,12 @@ def run(args) -> int:
             writable_folder(Path(args.parts) if args.parts else default_parts_dir(out),
                              "--parts" if args.parts else f"--out {out}: the part-file folder")
         report = run_build(plan, workers=0 if args.from_parts else args.workers, threads=args.threads,
-                           scheduler=None if args.from_parts else args.scheduler,
-                           progress=not args.no_progress)
+                           scheduler=client, progress=not args.no_progress)
     except BuildError as exc:
         raise UsageError(str(exc)) from None
+    finally:
+        if client is not None:
+            client.close()
     print(summary_table(report), file=sys.stderr)
     if report.path is None:
         print("no thickness produced a usable curve; no library written", file=sys.stderr)

@@ -61,6 +61,21 @@ def interruptible():
             _pending = False
 
 
+def reinstall_handlers() -> None:
+    """Install Python's SIGINT and SIGTERM handlers again at the C level, after a
+    library that reset them behind Python's back (gmsh's initialisation sets SIGTERM to
+    its default, so a SIGTERM would kill the process without the interruption's
+    clean-up). Python still reports its own handler then, so the same one is set."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is None:  # installed outside Python: leave it
+            continue
+        try:
+            signal.signal(sig, handler)
+        except ValueError:  # not the main thread
+            return
+
+
 def check_interrupt() -> None:
     """Raise KeyboardInterrupt if an interruption arrived inside `interruptible` (call it
     where a long loop may go on: once per step or generation)."""

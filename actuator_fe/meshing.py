@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from actuator_fe.interrupts import reinstall_handlers
 from actuator_fe.mesh_io import MeshArrays, mirror_arrays, tagged_mesh_from_arrays, write_msh
 from actuator_fe.tagged_mesh import TaggedMesh
 
@@ -53,6 +54,7 @@ def _gmsh_session(name: str):
     if gmsh.isInitialized():
         raise MeshingError("gmsh is already initialised in this process (nested mesher call?)")
     gmsh.initialize(readConfigFiles=False, interruptible=False)
+    reinstall_handlers()  # gmsh resets SIGTERM to its default
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.Verbosity", 2)
@@ -61,6 +63,7 @@ def _gmsh_session(name: str):
         yield gmsh
     finally:
         gmsh.finalize()
+        reinstall_handlers()
 
 
 def _set_uniform_size(gmsh, size_m: float, *, min_factor: float = 1.0) -> None:

@@ -36,6 +36,7 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from design.folder_lock import folder_lock
+    from design.record_check import RecordError, check_record
     from design.results_io import read_design
 
     folder = Path(args.design)
@@ -48,6 +49,13 @@ def run(args) -> int:
             and args.p_max_kPa > 0 and args.t_max_s > 0):
         raise UsageError("--p-max-kPa and --t-max-s must be finite and positive")
     rec = read_design(folder)
+    two = "responses" in rec
+    if args.response not in (1, 2) or (args.response == 2 and not two):
+        raise UsageError(f"--response must be 1{' or 2' if two else ''}, got {args.response}")
+    try:
+        check_record(rec, response=args.response - 1)
+    except RecordError as exc:
+        raise UsageError(f"{folder / 'design.json'} is not a usable design record: {exc}") from None
     with folder_lock(folder, "design folder"):  # not while a design run rewrites it
         return _map(folder, rec, args)
 
@@ -67,9 +75,7 @@ def _map(folder, rec, args) -> int:
     sha = file_sha256(lib_path)
     interp = read_library(lib_path).interpolator()
     two = "responses" in rec
-    k = args.response - 1
-    if k not in (0, 1) or (k == 1 and not two):
-        raise UsageError(f"--response must be 1{' or 2' if two else ''}, got {args.response}")
+    k = args.response - 1  # checked in `run`
     try:
         problem, cand = design_from_record(rec, interp, response=k)
         pulse = rec["responses"][k] if two else rec

@@ -68,6 +68,8 @@ from network.tube_laws import PHYSICAL_LAWS
 
 #: Default tube inner radius [mm]: 0.03 in ID PEEK (SPEC.md section 5).
 DEFAULT_TUBE_RADIUS_MM = 0.381
+#: Longest target name: it names the results folder (most file systems allow 255 bytes).
+MAX_NAME_LENGTH = 100
 MODES = ("paper", "physical")
 #: Default stop: at most this many generations, or GENERATIONS_PER_VARIABLE per design
 #: variable where that is more. Planted-design recoveries on parallel chains
@@ -231,6 +233,9 @@ class Target:
         if not self.name or not all(c.isalnum() or c in "-_." for c in self.name) or self.name.startswith("."):
             raise TargetError(f"name must be letters, digits, '-', '_' or '.', not starting with '.' "
                               f"(it names the results folder), got {self.name!r}")
+        if len(self.name) > MAX_NAME_LENGTH:  # a folder name, with room for the run's files
+            raise TargetError(f"name must be at most {MAX_NAME_LENGTH} characters (it names the results "
+                              f"folder), got {len(self.name)}")
         if len(self.responses) not in (1, 2):
             raise TargetError(f"a target has one response or two (multi-objective), got {len(self.responses)}")
         n = self.responses[0].n_act

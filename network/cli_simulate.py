@@ -54,6 +54,8 @@ def run(args) -> int:
         library_path = resolve_library_path(args.library, None)
     else:
         library_path = system.library or default_library_path()
+        if system.library is not None and Path(library_path).is_dir():
+            raise UsageError(f"{args.system}: `library` {library_path} is a folder, not a library file.")
         if not Path(library_path).is_file():
             raise UsageError(f"no library: the system file names none and the default "
                              f"{library_path} does not exist (build it with `make library`).")

@@ -162,9 +162,12 @@ def load_system(path, *, resolve_library: bool = True) -> System:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SystemFileError(f"cannot read system file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 (a BOM or Latin-1 bytes are not)
+        raise SystemFileError(f"{path}: not a UTF-8 text file (TOML must be UTF-8): {exc.reason} "
+                              f"at byte {exc.start}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -377,3 +377,79 @@ def test_a_folder_given_as_the_library_is_named_as_one(tmp_path, capsys, library
     _one_line_error(capsys, "lib.h5 is a folder, not a library file")
     assert design_main(["run", "fig5a", "--library", str(folder), "--out", str(tmp_path / "d")]) == 2
     _one_line_error(capsys, "lib.h5 is a folder, not a library file")
+
+
+# ------------------------------------------------ the thirtieth session's review -----
+def test_a_system_file_that_is_not_utf8_is_one_line(tmp_path, capsys, library):
+    """A BOM-less UTF-16 start or one Latin-1 byte in a comment was a UnicodeDecodeError
+    traceback (exit 3)."""
+    for name, head in (("bom", b"\xff\xfe"), ("latin1", "# caf\xe9\n".encode("latin-1"))):
+        path = tmp_path / f"{name}.toml"
+        path.write_bytes(head + _system(tmp_path, library, FIG3C).read_bytes())
+        assert network_main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+        _one_line_error(capsys, rf"{name}.toml: not a UTF-8 text file")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_folder_named_as_the_system_files_library_is_named_as_one(tmp_path, capsys):
+    """It said "the system file names none and the default ... does not exist"."""
+    path = tmp_path / "s.toml"
+    path.write_text(f'library = "{tmp_path}"\n' + FIG3C)
+    assert network_main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, r"s.toml: `library` .* is a folder, not a library file")
+
+
+@pytest.fixture(scope="module")
+def design_folder(tmp_path_factory, library):
+    folder = tmp_path_factory.mktemp("design")
+    path = _target(folder, SMALL)
+    assert design_main(["run", str(path), "--library", str(library), "--out", str(folder / "o"),
+                        "--quiet"]) in (0, 1)
+    return folder / "o"
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda r: r.update(t_input_s=float("inf")), r"`t_input_s` must be a finite number, got inf"),
+    (lambda r: r.update(p_input_kPa=-50), r"`p_input_kPa` must be >= 0, got -50"),
+    (lambda r: r.update(p_input_kPa=float("nan")), r"`p_input_kPa` must be a finite number"),
+    (lambda r: r["tubes"][1].update(length_cm=-1.0), r"`tubes\[1\].length_cm` must be > 0, got -1.0"),
+    (lambda r: r["tubes"][0].update(length_cm=None), r"`tubes\[0\].length_cm` must be a finite number, got None"),
+    (lambda r: r.update(tubes=[]), r"`tubes` must not be empty"),
+    (lambda r: r.update(tubes="x"), r"`tubes` must be a list, got str"),
+    (lambda r: r.update(actuators=None), r"`actuators` must be a list, got NoneType"),
+    (lambda r: r.update(thickness_mm=[4.0]), r"`thickness_mm` must have 2 entries"),
+    (lambda r: r.update(schema="other"), r"`schema` must be 'viscous-sequencing-design'"),
+    (lambda r: r.update(schema_version="9.0"), r"`schema_version` must be 1.x, got '9.0'"),
+    (lambda r: r["tubes"][1].update(to="a1"), r"`tubes` must lead one tube into each of a1, a2"),
+])
+def test_sensitivity_names_the_field_of_a_damaged_record(tmp_path, capsys, design_folder, edit, needle):
+    """An infinite pulse was a matplotlib traceback (exit 3); a negative pressure or a NaN
+    was mapped; a null length gave "unsupported operand type(s)"."""
+    rec = json.loads((design_folder / "design.json").read_text())
+    edit(rec)
+    (tmp_path / "design.json").write_text(json.dumps(rec))
+    assert design_main(["sensitivity", str(tmp_path), "--n-pressure", "3", "--n-duration", "2"]) == 2
+    err = _one_line_error(capsys, needle)
+    assert "design.json is not a usable design record" in err
+    assert not list(tmp_path.glob("sensitivity*"))
+
+
+def test_sensitivity_of_an_intact_record_still_maps(tmp_path, capsys, design_folder):
+    (tmp_path / "design.json").write_text((design_folder / "design.json").read_text())
+    assert design_main(["sensitivity", str(tmp_path), "--n-pressure", "3", "--n-duration", "2"]) == 0
+    assert (tmp_path / "sensitivity.json").is_file()
+
+
+def test_sensitivity_with_a_folder_as_the_library_is_one_line(tmp_path, capsys, design_folder):
+    """It was an IsADirectoryError traceback from the checksum (exit 3)."""
+    assert design_main(["sensitivity", str(design_folder), "--library", str(tmp_path)]) == 2
+    _one_line_error(capsys, "is a folder, not a library file")
+
+
+def test_a_target_name_too_long_for_a_folder_is_named(tmp_path, capsys, library, monkeypatch):
+    """It blamed --out (never given) and left an empty results/ folder."""
+    monkeypatch.chdir(tmp_path)
+    path = _target(tmp_path, f'name = "{"a" * 300}"\n' + SMALL)
+    assert design_main(["run", str(path), "--library", str(library)]) == 2
+    _one_line_error(capsys, r"name must be at most 100 characters .*got 300")
+    assert not (tmp_path / "results").exists()

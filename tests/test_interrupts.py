@@ -90,3 +90,19 @@ def test_both_handlers_are_restored_and_an_ignored_signal_stays_ignored():
         assert signal.getsignal(signal.SIGINT) is before
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def test_sigterm_still_interrupts_after_a_gmsh_session():
+    """gmsh's initialisation sets SIGTERM back to its default at the C level (Python
+    still reports its own handler), so without `reinstall_handlers` a SIGTERM after
+    meshing killed `inflate --mesh coarse` without its clean-up (exit -15, a partial
+    folder left behind)."""
+    pytest.importorskip("gmsh")
+    from actuator_fe import meshing
+
+    with interruptible():
+        with meshing._gmsh_session("probe") as gmsh:
+            assert gmsh.isInitialized()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            check_interrupt()  # the handler raises at once; this only catches a dropped one

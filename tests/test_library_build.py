@@ -263,12 +263,22 @@ def _cli(*args, cwd=REPO):
     (["--schedule-from", "pyproject.toml"], "not an HDF5 file"),
     (["--from-parts", "--count", "3"], "--from-parts writes the library from the part files' own configuration"),
     (["--from-parts", "--max-dv", "3"], "solver options cannot change it"),
+    (["--thickness", "2", "3", "2"], "--thickness lists 2 more than once"),
 ])
 def test_cli_usage_errors_are_one_line(tmp_path, args, msg):
     r = _cli("--out", str(tmp_path / "l.h5"), *args, "--no-figures")
     assert r.returncode == 2, r.stderr
     assert msg in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
+
+
+def test_cli_out_that_is_someone_elses_file_is_not_overwritten(tmp_path):
+    notes = tmp_path / "notes.h5"
+    notes.write_text("not a library")
+    r = _cli("--out", str(notes), "--source", "synthetic", "--count", "3", "--no-figures", "--no-progress")
+    assert r.returncode == 2, r.stderr
+    assert "exists and is not an HDF5 library file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert notes.read_text() == "not a library"
 
 
 def test_cli_unwritable_folders_are_one_line_before_any_work(tmp_path):
@@ -291,6 +301,9 @@ def test_cli_an_address_dask_cannot_parse_is_an_error_line(tmp_path):
              "--count", "3", "--no-figures", "--no-progress")
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "error: cannot reach the Dask scheduler 'notanaddress'" in r.stderr.strip().splitlines()[-1]
+    # reached before anything is printed or written (it printed the schedule and made .parts)
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_cli_out_and_figures_are_checked_before_the_build(tmp_path):
