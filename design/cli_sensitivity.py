@@ -49,14 +49,14 @@ def run(args) -> int:
             and args.p_max_kPa > 0 and args.t_max_s > 0):
         raise UsageError("--p-max-kPa and --t-max-s must be finite and positive")
     rec = read_design(folder)
-    two = "responses" in rec
-    if args.response not in (1, 2) or (args.response == 2 and not two):
-        raise UsageError(f"--response must be 1{' or 2' if two else ''}, got {args.response}")
-    try:
-        check_record(rec, response=args.response - 1)
-    except RecordError as exc:
-        raise UsageError(f"{folder / 'design.json'} is not a usable design record: {exc}") from None
     with folder_lock(folder, "design folder"):  # not while a design run rewrites it
+        two = "responses" in rec
+        if args.response not in (1, 2) or (args.response == 2 and not two):
+            raise UsageError(f"--response must be 1{' or 2' if two else ''}, got {args.response}")
+        try:
+            check_record(rec, response=args.response - 1)
+        except RecordError as exc:
+            raise UsageError(f"{folder / 'design.json'} is not a usable design record: {exc}") from None
         return _map(folder, rec, args)
 
 
