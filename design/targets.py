@@ -545,5 +545,15 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
         raise TargetError(f"name must be a string, got {name!r}")
     if not isinstance(data.get("description", ""), str):
         raise TargetError(f"description must be a string, got {data['description']!r}")
-    kwargs.update(overrides or {})
-    return Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source, **kwargs)
+    target = Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source,
+                    **{**kwargs, **(overrides or {})})
+    if overrides:
+        # the file's own values must hold too, not only be hidden by the command line's
+        # (the map and the mode decide which bounds hold, so those two overrides stay)
+        kept = {k: v for k, v in overrides.items() if k in ("xi_map", "mode")}
+        try:
+            Target(name=name, responses=tuple(responses), thickness_mm=thickness, source=source,
+                   **{**kwargs, **kept})
+        except TargetError as exc:
+            raise TargetError(f"{exc} in the target file") from None
+    return target

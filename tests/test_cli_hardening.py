@@ -80,6 +80,18 @@ def test_override_that_breaks_the_target_names_file_and_flag(tmp_path, capsys, l
     assert str(path) in err and "bounds.length_cm" in err
 
 
+@pytest.mark.parametrize("bad", ["population = -5", "population = 6.5", "max_generations = 0"])
+def test_a_bad_value_in_the_file_is_refused_even_when_a_flag_replaces_it(tmp_path, capsys, library, bad):
+    """It ran: the command line's --population / --max-generations hid the file's value."""
+    key = bad.split()[0]
+    text = "\n".join(line for line in SMALL.splitlines() if not line.startswith(key)) + "\n" + bad + "\n"
+    path = _target(tmp_path, text)
+    assert design_main(["run", str(path), "--library", str(library), "--population", "6",
+                        "--max-generations", "2", "--out", str(tmp_path / "o")]) == 2
+    err = _one_line_error(capsys, rf"{key} must .* in the target file")
+    assert str(path) in err and not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("make_out, needle", [
     (lambda d: (d / "a-file").write_text("x") and d / "a-file", "exists and is not a folder"),
     (lambda d: (d / "b-file").write_text("x") and d / "b-file" / "sub", "cannot be created"),
