@@ -10,6 +10,10 @@ from .atomic import write_text_atomic
 from .cli_base import UsageError, writable_folder
 from .cli_solver import add_solver_arguments, check_threads, solver_overrides
 
+#: Most nodes of the library's dV grid (the default is 1201; 1e8 took 15 GiB at the end of
+#: a build).
+MAX_GRID_POINTS = 100_000
+
 HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
         "HDF5 file; resumable, parallel (local processes or a Dask cluster)")
 
@@ -42,7 +46,8 @@ def add_arguments(parser) -> None:
                              "(same mesh preset); 'none': coarse to fine in t (default: --out, if it exists)")
     add_solver_arguments(parser)
     parser.add_argument("--grid", type=int, default=DEFAULT_GRID_POINTS, metavar="N",
-                        help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS})")
+                        help=f"nodes of the regular dV grid (default {DEFAULT_GRID_POINTS}, "
+                             f"at most {MAX_GRID_POINTS})")
     parser.add_argument("--figures", default=None, metavar="DIR",
                         help="folder for the figures (default: <out folder>/figures, unless that holds another "
                              "library's figures)")
@@ -73,8 +78,8 @@ def _check_args(args, overrides: dict) -> None:
         raise UsageError(f"--thickness lists {' '.join(f'{t:g}' for t in twice)} more than once")
     if args.count is not None and args.count < 2:
         raise UsageError(f"--count must be >= 2 (got {args.count})")
-    if args.grid < 3:
-        raise UsageError(f"--grid must be >= 3 (got {args.grid})")
+    if not 3 <= args.grid <= MAX_GRID_POINTS:
+        raise UsageError(f"--grid must be in [3, {MAX_GRID_POINTS}] (got {args.grid})")
     if args.workers < 0:
         raise UsageError(f"--workers must be >= 0 (got {args.workers})")
     check_threads(args.threads)
