@@ -6,6 +6,7 @@ nothing behind. Shared by the library, the build's part files and the design res
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -42,6 +43,65 @@ def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
         raise
 
 
+@contextmanager
+def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]]:
+    """Temporary paths next to each of ``paths``; on success they replace them together.
+
+    For a command's set of result files: the renames run with SIGINT and SIGTERM held
+    back, so an interruption during them takes effect once the whole set is in place,
+    and one before them leaves the previous set (or none). Never a mix of two runs, nor
+    a part of one. Each temporary name ends in its destination's suffix and ``.tmp``
+    (``.response.x8k2.png.tmp``), so writers that pick the format from the suffix
+    (`save_figure_atomic`) can be handed it.
+    """
+    if mode is None:
+        mode = 0o666 & ~_umask()
+    paths = tuple(Path(p) for p in paths)
+    temps = []
+    try:
+        for path in paths:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp", dir=path.parent)
+            os.close(fd)
+            temps.append(Path(tmp))
+        yield tuple(temps)
+        for tmp in temps:
+            os.chmod(tmp, mode)
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+        with _signals_held():
+            for tmp, path in zip(temps, paths):
+                os.replace(tmp, path)
+    except BaseException:
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM held back while the block runs: one that arrives meanwhile is
+    raised again, to the handler it would have met, when the block ends. Python's own
+    handlers are swapped (they run in the main thread whichever thread the signal hits;
+    a thread's signal mask would not hold back one that MKL's or numba's threads take).
+    Outside the main thread nothing is held."""
+    caught = []
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is not None:  # None: installed outside Python
+                previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
 def _umask() -> int:
     """The process's umask (read by setting it and putting it back)."""
     mask = os.umask(0o022)
@@ -65,6 +125,7 @@ def save_figure_atomic(fig, path, **savefig_kw) -> Path:
     """``fig.savefig`` through `atomic_output` (the format from ``path``'s suffix), so an
     interrupted save leaves the previous figure, or none, never a truncated one."""
     path = Path(path)
+    name = path.stem if path.suffix == ".tmp" else path.name  # an `atomic_outputs` name
     with atomic_output(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **savefig_kw)
+        fig.savefig(tmp, format=Path(name).suffix.lstrip(".") or "png", **savefig_kw)
     return path

@@ -61,6 +61,7 @@ def run(args) -> int:
 
 
 def _map(folder, rec, args) -> int:
+    from actuator_fe.atomic import atomic_outputs
     from actuator_fe.library import file_sha256, read_library
     from design import plots
     from design.cli_run import resolve_library
@@ -108,14 +109,17 @@ def _map(folder, rec, args) -> int:
     limit = rec.get("reynolds_limit")
     limit = float(limit) if isinstance(limit, (int, float)) and not isinstance(limit, bool) else None
     over = (smap.peak_reynolds > limit) if limit else np.zeros(smap.Z.shape, bool)  # NaN: not over
-    plots.save_sensitivity(folder / f"{stem}.png", p, t, smap.Z, design_point=point, title=title,
-                           over_limit=over, reynolds_limit=limit)
-    write_json(folder / f"{stem}.json", {
-        "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
-        "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
-        "peak_reynolds": smap.peak_reynolds, "reynolds_limit": limit,
-        "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
-        "systems": int(p.size * t.size), "wall_time_s": wall})
+    # the map and its numbers replace the previous pair together (an interruption leaves
+    # the old pair or the new one, never one of each)
+    with atomic_outputs(folder / f"{stem}.png", folder / f"{stem}.json") as (png_tmp, json_tmp):
+        plots.save_sensitivity(png_tmp, p, t, smap.Z, design_point=point, title=title,
+                               over_limit=over, reynolds_limit=limit)
+        write_json(json_tmp, {
+            "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
+            "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
+            "peak_reynolds": smap.peak_reynolds, "reynolds_limit": limit,
+            "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
+            "systems": int(p.size * t.size), "wall_time_s": wall})
     admissible = np.where(over, np.nan, smap.Z)
     counts = f"{np.count_nonzero(~smap.ok)} left the library's range"
     if limit:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.atomic import atomic_output
+from actuator_fe.atomic import atomic_outputs
 from actuator_fe.cli_base import UsageError, writable_folder
 from actuator_fe.plain import plain
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
@@ -84,10 +84,10 @@ def run(args) -> int:
     result = _result(system, args, library_path, file_sha256(library_path), response,
                      summary, report, xi0, beta, inertia)
     result["files"] = {"timeseries": csv_path.name, "figure": png_path.name}
-    # all three written to temporary files first, renamed together at the end: a failure
-    # leaves the previous run's set (or none), never a mix of two runs
-    with atomic_output(csv_path) as csv_tmp, atomic_output(png_path) as png_tmp, \
-            atomic_output(json_path) as json_tmp:
+    # all three written to temporary files first, renamed together at the end with
+    # Ctrl-C and SIGTERM held back: a failure or an interruption leaves the previous run's
+    # set (or none) or the whole new one, never a mix of two runs
+    with atomic_outputs(csv_path, png_path, json_path) as (csv_tmp, png_tmp, json_tmp):
         _write_csv(csv_tmp, response, report)
         _write_png(png_tmp, response, system.name)
         json_tmp.write_text(json.dumps(plain(result, nonfinite_to_none=True), indent=2, allow_nan=False)

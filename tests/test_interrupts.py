@@ -106,3 +106,43 @@ def test_sigterm_still_interrupts_after_a_gmsh_session():
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGTERM)
             check_interrupt()  # the handler raises at once; this only catches a dropped one
+
+
+def test_a_set_of_outputs_is_replaced_whole_even_when_a_signal_comes_between_renames(tmp_path, monkeypatch):
+    """`network simulate` and `design sensitivity` renamed their files one by one, so a
+    Ctrl-C between two renames left a new response.json beside the old run's figure
+    (the thirtieth session's review)."""
+    from actuator_fe import atomic
+
+    a, b = tmp_path / "response.json", tmp_path / "response.png"
+    a.write_text("old"), b.write_text("old")
+    real_replace = atomic.os.replace
+    calls = []
+
+    def replace_then_signal(src, dst):
+        real_replace(src, dst)
+        calls.append(dst)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)  # held back until the set is in place
+
+    monkeypatch.setattr(atomic.os, "replace", replace_then_signal)
+    with interruptible():
+        with pytest.raises(KeyboardInterrupt):
+            with atomic.atomic_outputs(a, b) as (ta, tb):
+                assert ta.name.endswith(".json.tmp") and tb.name.endswith(".png.tmp")
+                ta.write_text("new"), tb.write_text("new")
+    assert len(calls) == 2 and a.read_text() == "new" and b.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["response.json", "response.png"]
+
+
+def test_a_set_of_outputs_that_fails_leaves_the_previous_set(tmp_path):
+    from actuator_fe.atomic import atomic_outputs
+
+    a, b = tmp_path / "x.json", tmp_path / "x.png"
+    a.write_text("old"), b.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_outputs(a, b) as (ta, tb):
+            ta.write_text("new")
+            raise RuntimeError("the figure failed")
+    assert a.read_text() == "old" and b.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json", "x.png"]
