@@ -29,17 +29,20 @@ def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
         mode = 0o666 & ~_umask()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = None
     try:
+        with _signals_held():  # a Ctrl-C between creating the file and naming it would orphan it
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            os.close(fd)
+            tmp = Path(name)
         yield tmp
         os.chmod(tmp, mode)
         with open(tmp, "rb+") as fh:  # flush to disk before the rename makes it visible
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
 
 
@@ -61,9 +64,11 @@ def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]
     try:
         for path in paths:
             path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp", dir=path.parent)
-            os.close(fd)
-            temps.append(Path(tmp))
+            with _signals_held():  # as in `atomic_output`
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp",
+                                           dir=path.parent)
+                os.close(fd)
+                temps.append(Path(tmp))
         yield tuple(temps)
         for tmp in temps:
             os.chmod(tmp, mode)
