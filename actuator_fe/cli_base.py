@@ -92,6 +92,10 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
             description: str = "") -> int:
     """Dispatch ``argv`` to the command modules named in ``commands``.
 
+    Ctrl-C and SIGTERM end it as an interruption (status 130) from the first import of
+    a command module on, not only while the command runs (a Ctrl-C during the imports
+    was a KeyboardInterrupt traceback, a SIGTERM a silent kill).
+
     Parameters
     ----------
     prog : str
@@ -99,6 +103,15 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
     commands : dict[str, str]
         Command name -> importable module path.
     """
+    try:
+        with interruptible():
+            return _dispatch(prog, commands, argv, description)
+    except KeyboardInterrupt:  # before the command started (its own interruptions are its)
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(prog: str, commands: dict[str, str], argv, description: str) -> int:
     parser = OneLineParser(prog=prog, description=description)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     modules, parsers = {}, {}
@@ -122,8 +135,7 @@ def run_cli(prog: str, commands: dict[str, str], argv: Sequence[str] | None = No
         parser.print_help(sys.stderr)
         return 2
     try:
-        with interruptible():
-            return int(modules[args.command].run(args) or 0)
+        return int(modules[args.command].run(args) or 0)
     except (UsageError, FileNotFoundError) as exc:
         print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -165,7 +177,17 @@ def exit_process(rc: int):
     segfault after the "interrupted" line. Everything a command keeps is written before
     it returns."""
     import os
+    import signal
 
+    if rc != 130:
+        # the command is done and its files are written: a Ctrl-C or SIGTERM during the
+        # interpreter's teardown (about 0.5 s after a design run) must not turn its
+        # status into a kill's (143)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                signal.signal(sig, signal.SIG_IGN)
+            except (ValueError, OSError):
+                pass
     if rc == 130:
         for stream in (sys.stdout, sys.stderr):
             try:

@@ -146,3 +146,30 @@ def test_a_set_of_outputs_that_fails_leaves_the_previous_set(tmp_path):
             raise RuntimeError("the figure failed")
     assert a.read_text() == "old" and b.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json", "x.png"]
+
+
+def test_an_interrupt_while_the_commands_load_is_exit_130(monkeypatch, capsys):
+    """A Ctrl-C during the command modules' imports was a KeyboardInterrupt traceback,
+    a SIGTERM there a silent kill (status 143)."""
+    from actuator_fe import cli_base
+
+    def interrupted_import(name):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_base.importlib, "import_module", interrupted_import)
+    assert cli_base.run_cli("python -m x", {"run": "x.cli_run"}, ["run"]) == 130
+    assert capsys.readouterr().err.strip() == "python -m x: interrupted"
+
+
+def test_a_sigterm_during_the_teardown_keeps_the_commands_status():
+    """After a command has written its files, the interpreter's teardown takes about
+    0.5 s; a SIGTERM there made the status a kill's (-15) instead of the command's."""
+    import subprocess
+    import sys
+
+    code = ("import atexit, os, signal, time\n"
+            "from actuator_fe.cli_base import exit_process\n"
+            "atexit.register(lambda: (os.kill(os.getpid(), signal.SIGTERM), time.sleep(0.2)))\n"
+            "exit_process(0)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, (r.returncode, r.stderr)
