@@ -6,11 +6,12 @@ nothing behind. Shared by the library, the build's part files and the design res
 from __future__ import annotations
 
 import os
-import signal
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from actuator_fe.interrupts import held_signals
 
 
 @contextmanager
@@ -31,7 +32,7 @@ def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = None
     try:
-        with _signals_held():  # a Ctrl-C between creating the file and naming it would orphan it
+        with held_signals():  # a Ctrl-C between creating the file and naming it would orphan it
             fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
             os.close(fd)
             tmp = Path(name)
@@ -64,7 +65,7 @@ def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]
     try:
         for path in paths:
             path.parent.mkdir(parents=True, exist_ok=True)
-            with _signals_held():  # as in `atomic_output`
+            with held_signals():  # as in `atomic_output`
                 fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp",
                                            dir=path.parent)
                 os.close(fd)
@@ -74,37 +75,13 @@ def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]
             os.chmod(tmp, mode)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
-        with _signals_held():
+        with held_signals():
             for tmp, path in zip(temps, paths):
                 os.replace(tmp, path)
     except BaseException:
         for tmp in temps:
             tmp.unlink(missing_ok=True)
         raise
-
-
-@contextmanager
-def _signals_held():
-    """SIGINT and SIGTERM held back while the block runs: one that arrives meanwhile is
-    raised again, to the handler it would have met, when the block ends. Python's own
-    handlers are swapped (they run in the main thread whichever thread the signal hits;
-    a thread's signal mask would not hold back one that MKL's or numba's threads take).
-    Outside the main thread nothing is held."""
-    caught = []
-    previous = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            if signal.getsignal(sig) is not None:  # None: installed outside Python
-                previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if caught:
-            signal.raise_signal(caught[0])
 
 
 def _umask() -> int:

@@ -38,27 +38,55 @@ def _handler(signum, frame):
 
 
 @contextlib.contextmanager
-def interruptible():
-    """Ctrl-C and SIGTERM (``timeout``, a batch scheduler) raise KeyboardInterrupt while
-    the block runs, so a command ends as an interruption (checkpoints saved, exit
-    status 130), and are remembered for `check_interrupt`."""
-    global _pending
+def _swapped(handler, *, leave):
+    """SIGINT's and SIGTERM's Python handlers replaced by ``handler`` while the block
+    runs, except where the present one is ``leave``; yields the signals swapped (none
+    outside the main thread, where handlers cannot be set)."""
     previous = {}
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            if signal.getsignal(sig) is not signal.SIG_IGN:  # started as `cmd &`: stay deaf to it
-                previous[sig] = signal.signal(sig, _handler)
-    except ValueError:  # not the main thread: leave the signals (and the flag) alone
+            if signal.getsignal(sig) is not leave:
+                previous[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread
         pass
-    if previous:
-        _pending = False
     try:
-        yield
+        yield tuple(previous)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if previous:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+@contextlib.contextmanager
+def interruptible():
+    """Ctrl-C and SIGTERM (``timeout``, a batch scheduler) raise KeyboardInterrupt while
+    the block runs, so a command ends as an interruption (checkpoints saved, exit
+    status 130), and are remembered for `check_interrupt`. An ignored signal (a command
+    started as `cmd &`) stays ignored."""
+    global _pending
+    with _swapped(_handler, leave=signal.SIG_IGN) as swapped:
+        if swapped:
             _pending = False
+        try:
+            yield
+        finally:
+            if swapped:
+                _pending = False
+
+
+@contextlib.contextmanager
+def held_signals():
+    """SIGINT and SIGTERM held back while the block runs: one that arrives meanwhile is
+    raised again, to the handler it would have met, when the block ends. Python's own
+    handlers are swapped (they run in the main thread whichever thread the signal hits;
+    a thread's signal mask would not hold back one that MKL's or numba's threads take).
+    Outside the main thread nothing is held; a handler installed outside Python is left."""
+    caught = []
+    try:
+        with _swapped(lambda signum, frame: caught.append(signum), leave=None):
+            yield
+    finally:
+        if caught:  # also when the block failed: the interruption is not lost
+            signal.raise_signal(caught[0])
 
 
 def reinstall_handlers() -> None:
