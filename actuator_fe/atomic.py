@@ -16,7 +16,8 @@ from actuator_fe.interrupts import held_signals
 
 @contextmanager
 def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success it replaces ``path``.
+    """Yield a temporary path next to ``path``; on success it replaces ``path``
+    (`atomic_outputs` of one file).
 
     Parameters
     ----------
@@ -26,25 +27,8 @@ def atomic_output(path, *, mode: int | None = None) -> Iterator[Path]:
         Permissions of the result; by default those of a new file under the process's
         umask, as ``open`` would give (``mkstemp`` would leave it private).
     """
-    if mode is None:
-        mode = 0o666 & ~_umask()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = None
-    try:
-        with held_signals():  # a Ctrl-C between creating the file and naming it would orphan it
-            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            os.close(fd)
-            tmp = Path(name)
+    with atomic_outputs(path, mode=mode) as (tmp,):
         yield tmp
-        os.chmod(tmp, mode)
-        with open(tmp, "rb+") as fh:  # flush to disk before the rename makes it visible
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
-        raise
 
 
 @contextmanager
@@ -65,7 +49,7 @@ def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]
     try:
         for path in paths:
             path.parent.mkdir(parents=True, exist_ok=True)
-            with held_signals():  # as in `atomic_output`
+            with held_signals():  # a Ctrl-C between creating a file and naming it would orphan it
                 fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp",
                                            dir=path.parent)
                 os.close(fd)
@@ -73,7 +57,7 @@ def atomic_outputs(*paths, mode: int | None = None) -> Iterator[tuple[Path, ...]
         yield tuple(temps)
         for tmp in temps:
             os.chmod(tmp, mode)
-            with open(tmp, "rb+") as fh:
+            with open(tmp, "rb+") as fh:  # on disk before a rename makes it visible
                 os.fsync(fh.fileno())
         with held_signals():
             for tmp, path in zip(temps, paths):

@@ -63,7 +63,6 @@ def _gmsh_session(name: str):
         yield gmsh
     finally:
         gmsh.finalize()
-        reinstall_handlers()
 
 
 def _set_uniform_size(gmsh, size_m: float, *, min_factor: float = 1.0) -> None:

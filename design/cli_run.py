@@ -50,11 +50,9 @@ def resolve_library(arg):
     from actuator_fe.library import default_library_path
 
     path = Path(arg) if arg else default_library_path()
-    if not path.exists():
+    if not path.exists():  # a folder: read_library says so
         hint = "" if arg else " (build it with `make library`, or pass --library PATH)"
         raise UsageError(f"library file {path} does not exist{hint}")
-    if path.is_dir():
-        raise UsageError(f"{path} is a folder, not a library file")
     return path
 
 

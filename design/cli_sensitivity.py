@@ -73,8 +73,8 @@ def _map(folder, rec, args) -> int:
     if lib_arg is None and isinstance(lib_rec.get("path"), str) and Path(lib_rec["path"]).is_file():
         lib_arg = lib_rec["path"]
     lib_path = resolve_library(lib_arg)
+    interp = read_library(lib_path).interpolator()  # first: it names a folder as one
     sha = file_sha256(lib_path)
-    interp = read_library(lib_path).interpolator()
     two = "responses" in rec
     k = args.response - 1  # checked in `run`
     try:
