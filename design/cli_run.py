@@ -114,39 +114,53 @@ def _panels(design, physical=True):
     return panels
 
 
-def write_outputs(design, out: Path, library_path, library_sha, *, extra=None):
-    """design.json, system.toml (and system-physical.toml), response.png, convergence.png."""
+def write_outputs(design, out: Path, library_path, library_sha, *, extra=None, more=None):
+    """design.json, system.toml (and system-physical.toml), response.png, convergence.png,
+    and the files of ``more`` ({name: writer(path)}, e.g. the sweep's pareto.png).
+
+    The set is written to temporary files and renamed together (`atomic_outputs`), so an
+    interruption leaves the folder as it was or with the whole set, never design.json
+    missing beside this run's other files."""
+    from actuator_fe.atomic import atomic_outputs
     from actuator_fe.library import default_library_path
     from design import plots
-    from design.results_io import design_record, system_toml, write_json, write_text_atomic
+    from design.results_io import design_record, system_toml, write_json
 
     rec = design_record(design, library_path=library_path, library_sha256=library_sha)
     if extra:
         rec.update(extra)
     lib_for_toml = None if Path(library_path).resolve() == default_library_path().resolve() else library_path
     p = design.problem
-    files = {}
+    files, writers = {}, dict(more or {})
+
+    def toml_writer(k, physical=False):
+        text = system_toml(design, library_path=lib_for_toml, k=k, physical=physical)
+        return lambda path: path.write_text(text)
+
     for k in range(p.n_resp):
         suffix = "" if p.n_resp == 1 else f"-{k + 1}"
-        write_text_atomic(out / f"system{suffix}.toml", system_toml(design, library_path=lib_for_toml, k=k))
+        writers[f"system{suffix}.toml"] = toml_writer(k)
         files[f"system{suffix}"] = f"system{suffix}.toml"
         if p.mode == "paper" and design.physical is not None and design.physical.possible:
-            write_text_atomic(out / f"system{suffix}-physical.toml",
-                              system_toml(design, library_path=lib_for_toml, k=k, physical=True))
+            writers[f"system{suffix}-physical.toml"] = toml_writer(k, physical=True)
             files[f"system{suffix}_physical"] = f"system{suffix}-physical.toml"
-    plots.save_response(out / "response.png", _panels(design))
+    writers["response.png"] = lambda path: plots.save_response(path, _panels(design))
     files["response_png"] = "response.png"
     if design.optimisation is not None:
         h = rec["history"]
-        plots.save_convergence(out / "convergence.png", h, p.space.labels,
-                               values_of=lambda U: np.concatenate(
-                                   [v for v in p.space.from_unit(U).values()], axis=1),
-                               design_x=design.x,
-                               title=(f"the compromise's run: alpha = {design.weights[0]:g} "
-                                      "(Z = alpha Z1 + (1 - alpha) Z2)" if p.n_resp > 1 else None))
+        writers["convergence.png"] = lambda path: plots.save_convergence(
+            path, h, p.space.labels,
+            values_of=lambda U: np.concatenate([v for v in p.space.from_unit(U).values()], axis=1),
+            design_x=design.x,
+            title=(f"the compromise's run: alpha = {design.weights[0]:g} "
+                   "(Z = alpha Z1 + (1 - alpha) Z2)" if p.n_resp > 1 else None))
         files["convergence_png"] = "convergence.png"
     rec["files"] = {**rec.get("files", {}), **files}
-    write_json(out / "design.json", rec)
+    names = [*writers, "design.json"]
+    with atomic_outputs(*(out / n for n in names)) as temps:
+        for name, tmp in zip(names, temps[:-1]):
+            writers[name](tmp)
+        write_json(temps[-1], rec)
     return rec
 
 
@@ -312,13 +326,14 @@ def _run_multi(problem, settings, out, library_path, library_sha, args, t0):
         j = int(np.argmin(w))
         e["best_design_of_sweep"] = {"alpha_index": j, "alpha": float(sw.alpha[j]), "Z": float(w[j])}
     c = sw.compromise
-    plots.save_pareto(out / "pareto.png", sw.Z1, sw.Z2, sw.alpha, sw.pareto, c)
     extra = {"multi_objective": {"alpha_sweep": entries, "compromise_index": c,
                                  "compromise_alpha": float(sw.alpha[c]),
                                  "compromise_rule": "smallest Z1 + Z2 among the sweep's feasible optima"},
              "total_wall_time_s": time.perf_counter() - t0,
              "files": {"pareto_png": "pareto.png"}}
-    rec = write_outputs(sw.designs[c], out, library_path, library_sha, extra=extra)
+    rec = write_outputs(sw.designs[c], out, library_path, library_sha, extra=extra,
+                        more={"pareto.png": lambda path: plots.save_pareto(path, sw.Z1, sw.Z2, sw.alpha,
+                                                                           sw.pareto, c)})
     if any(e["feasible"] for e in entries):
         print(f"{rec['name']}: compromise alpha = {sw.alpha[c]:g}: Z1 = {sw.Z1[c]:.5f}, Z2 = {sw.Z2[c]:.5f}"
               f"{_weight_note(rec)}")

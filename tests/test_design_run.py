@@ -152,6 +152,32 @@ def test_design_json_system_toml_simulate_round_trip(tmp_path, library, interp):
         assert b["K_max"] == pytest.approx(a["K_max"], abs=1e-3)
 
 
+def test_an_interrupt_while_the_results_are_written_leaves_the_previous_set(tmp_path, library, interp,
+                                                                           monkeypatch):
+    """The run's files are renamed together once all are written: a Ctrl-C while a figure
+    is drawn leaves the previous run's design.json and system.toml (or, in a new folder,
+    nothing), never this run's first files beside the old design.json, nor a temporary."""
+    from design import plots
+    from design.cli_run import write_outputs
+
+    problem = build_problem(_two_actuators(), interp)
+    designs = [analyse(problem, problem.space.to_unit({"xi": [[50.0, 33.0]], "P_input": [[2.2]],
+                                                       "T_input": [[p]]})[0]) for p in (0.12, 0.16)]
+    write_outputs(designs[0], tmp_path / "old", library, "sha")
+    before = {f.name: f.read_bytes() for f in (tmp_path / "old").iterdir()}
+    assert {"design.json", "system.toml", "response.png"} <= set(before)
+
+    def interrupted(path, panels):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "save_response", interrupted)
+    for folder in ("old", "new"):
+        with pytest.raises(KeyboardInterrupt):
+            write_outputs(designs[1], tmp_path / folder, library, "sha")
+    assert {f.name: f.read_bytes() for f in (tmp_path / "old").iterdir()} == before
+    assert list((tmp_path / "new").iterdir()) == []
+
+
 def test_cli_run_writes_everything(tmp_path, library, capsys):
     from design.__main__ import main
 
