@@ -13,6 +13,8 @@ from .cli_solver import add_solver_arguments, check_threads, solver_overrides
 #: Most nodes of the library's dV grid (the default is 1201; 1e8 took 15 GiB at the end of
 #: a build).
 MAX_GRID_POINTS = 100_000
+#: The most thicknesses one build takes (--count, --thickness): 2.5 um apart over [1.5, 4] mm.
+MAX_THICKNESSES = 1000
 
 HELP = ("Build the actuator response library (FE inflation per top-layer thickness) into an "
         "HDF5 file; resumable, parallel (local processes or a Dask cluster)")
@@ -31,7 +33,8 @@ def add_arguments(parser) -> None:
     which.add_argument("--thickness", nargs="+", type=float, metavar="T_MM",
                        help="top-layer thicknesses [mm] in [1.5, 4.0]")
     which.add_argument("--count", type=int, metavar="N",
-                       help=f"N thicknesses evenly spaced over [1.5, 4.0] mm (default {DEFAULT_COUNT})")
+                       help=f"N thicknesses evenly spaced over [1.5, 4.0] mm (default {DEFAULT_COUNT}, "
+                            f"at most {MAX_THICKNESSES})")
     parser.add_argument("--workers", type=int, default=2, metavar="N",
                         help="local worker processes (default 2; 0 runs in this process)")
     parser.add_argument("--threads", type=int, default=None, metavar="N",
@@ -76,8 +79,10 @@ def _check_args(args, overrides: dict) -> None:
     if args.thickness is not None and len(set(args.thickness)) != len(args.thickness):
         twice = sorted({t for t in args.thickness if args.thickness.count(t) > 1})
         raise UsageError(f"--thickness lists {' '.join(f'{t:g}' for t in twice)} more than once")
-    if args.count is not None and args.count < 2:
-        raise UsageError(f"--count must be >= 2 (got {args.count})")
+    if args.count is not None and not 2 <= args.count <= MAX_THICKNESSES:
+        raise UsageError(f"--count must be in [2, {MAX_THICKNESSES}] (got {args.count})")
+    if args.thickness is not None and len(args.thickness) > MAX_THICKNESSES:
+        raise UsageError(f"--thickness takes at most {MAX_THICKNESSES} values (got {len(args.thickness)})")
     if not 3 <= args.grid <= MAX_GRID_POINTS:
         raise UsageError(f"--grid must be in [3, {MAX_GRID_POINTS}] (got {args.grid})")
     if args.workers < 0:

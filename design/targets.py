@@ -298,7 +298,8 @@ class Target:
         b = dict(_DEFAULT_BOUNDS)
         for key, val in dict(self.bounds).items():
             if key not in _BOUND_KEYS:
-                raise TargetError(f"unknown bounds key {key!r}; known: {sorted(_BOUND_KEYS)}")
+                raise TargetError(f"unknown bounds key {key!r}; known: {sorted(_BOUND_KEYS)}"
+                                  f"{_below_header(key, '[bounds]')}")
             try:
                 if not (isinstance(val, (list, tuple)) and all(_is_number(v) for v in val)):
                     raise TypeError("not a list of numbers")
@@ -466,6 +467,27 @@ def _numbers(data, key):
     return np.asarray(val, dtype=float)
 
 
+def _below_header(key: str, header: str) -> str:
+    """The hint for a top-level key found in a table: in TOML, every key after a table's
+    header belongs to that table, so a setting written below [bounds] lands in it."""
+    if key not in _TOP_KEYS:
+        return ""
+    return (f" ({key} is a top-level key: in TOML every key after a {header} header belongs to that table, "
+            f"so write {key} above it)")
+
+
+def _misplaced(data: dict, key: str) -> str:
+    """`_below_header`'s hint when the missing top-level ``key`` sits in [bounds] or the
+    last [[responses]] table, else ""."""
+    tables = [("[bounds]", data.get("bounds"))]
+    if isinstance(data.get("responses"), list) and data["responses"]:
+        tables.append(("[[responses]]", data["responses"][-1]))
+    for header, table in tables:
+        if isinstance(table, dict) and key in table:
+            return _below_header(key, header)
+    return ""
+
+
 def parse_target(data: dict, *, source: str = "", default_name: str = "target",
                  overrides: dict | None = None) -> Target:
     """Validate a parsed TOML table into a `Target` (see the module docstring).
@@ -487,7 +509,8 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
                 raise TargetError("responses must be an array of tables ([[responses]])")
             bad = set(r) - _RESPONSE_KEYS
             if bad:
-                raise TargetError(f"responses[{k}]: unknown key(s) {sorted(bad)}; known: {sorted(_RESPONSE_KEYS)}")
+                raise TargetError(f"responses[{k}]: unknown key(s) {sorted(bad)}; known: {sorted(_RESPONSE_KEYS)}"
+                                  f"{_below_header(min(bad), '[[responses]]')}")
             for key in ("K_max", "T_max"):
                 if key not in r:
                     raise TargetError(f"responses[{k}]: missing {key}")
@@ -501,7 +524,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
     else:
         for key in ("K_max", "T_max"):
             if key not in data:
-                raise TargetError(f"missing {key}")
+                raise TargetError(f"missing {key}{_misplaced(data, key)}")
         responses.append(ResponseTarget(K_max=_numbers(data, "K_max"), T_max=_numbers(data, "T_max"),
                                         label="target"))
     if "thickness" in data:
@@ -513,7 +536,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
     elif "thickness_mm" in data:
         thickness = _numbers(data, "thickness_mm")
     else:
-        raise TargetError("missing thickness_mm (or thickness = \"free\")")
+        raise TargetError(f"missing thickness_mm (or thickness = \"free\"){_misplaced(data, 'thickness_mm')}")
     kwargs = {}
     for key in ("seed", "population", "max_generations", "restarts", "diagonal_generations", "sigma0", "mode",
                 "tube_law", "xi_map", "reynolds_limit", "tau_weight"):

@@ -88,6 +88,29 @@ def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
     assert len(err.splitlines()) == 1 and "error" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("text, message", [
+    ('thickness_mm = [4.0]\nT_max = [0.1]\n[bounds]\nP_input = [0, 3]\nK_max = [0.5]\n',
+     "missing K_max (K_max is a top-level key: in TOML every key after a [bounds] header belongs to that table"),
+    ('thickness_mm = [4.0]\nK_max = [0.5]\nT_max = [0.1]\n[bounds]\nP_input = [0, 3]\nseed = 3\n',
+     "unknown bounds key 'seed'; known: ['P_input', 'T_input', 'length_cm', 'thickness_mm', 'xi'] (seed is a "
+     "top-level key"),
+    ('[bounds]\nthickness_mm = [4.0, 3.0]\nK_max = [0.5, 0.5]\nT_max = [0.1, 0.2]\n', "[bounds] header"),
+    ('thickness_mm = [4.0]\n[[responses]]\nK_max = [0.5]\nT_max = [0.1]\npopulation = 8\n',
+     "responses[0]: unknown key(s) ['population']; known: ['K_max', 'T_max', 'name'] (population is a top-level "
+     "key: in TOML every key after a [[responses]] header belongs to that table, so write population above it)"),
+    ('thickness_mm = [4.0]\nT_max = [0.1]\n', "missing K_max"),
+])
+def test_a_setting_written_below_a_table_header_is_named_as_such(tmp_path, text, message):
+    """TOML puts every key after [bounds] into that table: the error says so, rather than
+    "missing K_max" alone (a review's finding); without a table there is no hint."""
+    p = tmp_path / "t.toml"
+    p.write_text(text)
+    with pytest.raises(TargetError) as err:
+        load_target(str(p))
+    assert message in str(err.value)
+    assert ("top-level" in str(err.value)) == ("[" in text.replace("= [", ""))
+
+
 def test_thickness_outside_library_exit_2(tmp_path, capsys):
     from actuator_fe.library import write_synthetic_library
     lib = write_synthetic_library(tmp_path / "narrow.h5", thicknesses_m=[2.5e-3, 3.0e-3, 4.0e-3])

@@ -247,7 +247,9 @@ def _cli(*args, cwd=REPO):
 @pytest.mark.parametrize("args, msg", [
     (["--thickness", "1.0"], "--thickness values must be in [1.5, 4.0] mm"),
     (["--thickness", "nan"], "--thickness values must be in [1.5, 4.0] mm"),
-    (["--count", "1"], "--count must be >= 2"),
+    (["--count", "1"], "--count must be in [2, 1000]"),
+    (["--count", "1001"], "--count must be in [2, 1000]"),
+    (["--thickness", *(f"{1.5 + k * 0.002:.3f}" for k in range(1001))], "--thickness takes at most 1000 values"),
     (["--grid", "2"], "--grid must be in [3, 100000]"),
     (["--grid", "100000000"], "--grid must be in [3, 100000]"),
     (["--workers", "-1"], "--workers"),
