@@ -29,7 +29,7 @@ import scipy.sparse as sp
 from actuator_fe.cavity import cavity_volume_terms
 from actuator_fe.kernels import (HAVE_NUMBA, cavity_terms, kinematics, mixed_residual, mixed_tangent, scatter_add,
                                  scatter_bounds, stiffness_uu)
-from actuator_fe.materials import Gent, determinant, point_response
+from actuator_fe.materials import Gent, determinant, gent_lock_fraction, point_response
 
 __all__ = ["SparsityPattern", "MixedProblem", "Evaluation"]
 
@@ -312,6 +312,20 @@ class MixedProblem:
         for i in range(3):
             F[i, i] += 1.0
         return F
+
+    def element_fields(self, z: np.ndarray) -> dict:
+        """Per element at state ``z``, for ParaView: ``J``, the volume-weighted mean of
+        det F over its quadrature points, and ``gent_fraction``, the largest
+        ``(I1bar - 3)/Jm`` over them (0 in a part that is not Gent; the solver stops at
+        0.98 of the lock). Arrays of shape (n_elements,)."""
+        U = self.nodal_displacement(z)
+        J = np.empty(self.mesh.nelements)
+        lock = np.zeros(self.mesh.nelements)
+        for part in self.parts:
+            F = self.deformation_gradients(part, U)
+            J[part.elements] = np.sum(determinant(F) * part.dx, axis=1) / np.sum(part.dx, axis=1)
+            lock[part.elements] = gent_lock_fraction(part.material, F).max(axis=1)
+        return {"J": J, "gent_fraction": lock}
 
     def _cavity_args(self, U: np.ndarray) -> tuple:
         """The arguments of the cavity kernels at nodal displacements ``U``."""

@@ -238,7 +238,7 @@ def _vtu_writer(folder: Path, tagged):
     nv = tagged.mesh.nvertices
 
     def on_step(problem, z, info):
-        series.write(info["dV"], problem.nodal_displacement(z)[:nv])
+        series.write(info["dV"], problem.nodal_displacement(z)[:nv], cell_data=problem.element_fields(z))
     return on_step
 
 

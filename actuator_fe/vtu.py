@@ -3,7 +3,8 @@ collection (meshio's XDMF time series is avoided: it writes its ``.h5`` relative
 the working directory, meshio issue 1442).
 
 The linear tetrahedra of the mesh are written with the vertex displacement as point
-data (use ParaView's "Warp By Vector") and the material index as cell data.
+data (use ParaView's "Warp By Vector"), and the material index and any per-step fields
+(`inflate` writes J and the Gent lock fraction) as cell data.
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ class VtuSeries:
         self.stem = stem
         self.entries: list[tuple[float, str]] = []
 
-    def write(self, time_value: float, displacement: np.ndarray, point_data: dict | None = None) -> Path:
+    def write(self, time_value: float, displacement: np.ndarray, point_data: dict | None = None,
+              cell_data: dict | None = None) -> Path:
         """Write one step.
 
         Parameters
@@ -53,15 +55,19 @@ class VtuSeries:
             Vertex displacements [m].
         point_data : dict, optional
             Extra vertex fields.
+        cell_data : dict, optional
+            Per-element fields, each of shape (n_elements,), beside ``material``.
         """
         import meshio
 
         name = f"{self.stem}_{len(self.entries):04d}.vtu"
         data = {"displacement": np.asarray(displacement, dtype=float)}
         data.update(point_data or {})
+        fields = {"material": [self.material]}
+        fields.update({k: [np.asarray(v, dtype=float)] for k, v in (cell_data or {}).items()})
         with atomic_output(self.dir / name) as tmp:  # never a half-written step
             meshio.write(tmp, meshio.Mesh(self.points, [("tetra", self.cells)], point_data=data,
-                                          cell_data={"material": [self.material]}), file_format="vtu")
+                                          cell_data=fields), file_format="vtu")
         self.entries.append((float(time_value), name))
         self._write_pvd()
         return self.dir / name

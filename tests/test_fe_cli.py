@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from actuator_fe.__main__ import main
@@ -115,6 +116,24 @@ def test_short_run_writes_curves(tmp_path):
     assert (out / "curves.png").stat().st_size > 1000
     pvd = (out / "vtu" / "inflation.pvd").read_text()
     assert pvd.count("<DataSet") == len(rows)
+    # Each step's cells carry J and the Gent lock fraction: the largest over the Ecoflex
+    # is the curve's recorded one, the Elite's is 0, and J's mean over each material is 1
+    # (the Ecoflex's constraint holds against every P1 pressure, the constant among them;
+    # locally J moves, by 0.15 at the coarse mesh's channel corners at dV 0.3).
+    import meshio
+
+    for k in (0, len(rows) - 1):
+        vtu = meshio.read(out / "vtu" / f"inflation_{k:04d}.vtu")
+        cells, x, tets = vtu.cell_data, vtu.points, vtu.cells_dict["tetra"]
+        volume = np.abs(np.einsum("ij,ij->i", np.cross(x[tets[:, 1]] - x[tets[:, 0]], x[tets[:, 2]] - x[tets[:, 0]]),
+                                  x[tets[:, 3]] - x[tets[:, 0]])) / 6.0
+        ecoflex = cells["material"][0] == 0
+        lock, J = cells["gent_fraction"][0], cells["J"][0]
+        assert lock[ecoflex].max() == pytest.approx(doc["curves"]["gent_lock_fraction"][k], rel=1e-9, abs=1e-15)
+        assert np.all(lock[~ecoflex] == 0.0) and np.all(J > 0.0)
+        for part, tol in ((ecoflex, 1e-7), (~ecoflex, 1e-5)):
+            assert abs(np.sum(J[part] * volume[part]) / np.sum(volume[part]) - 1.0) < tol
+    assert doc["curves"]["gent_lock_fraction"][-1] > 1e-3
 
 
 def test_a_rerun_replaces_the_previous_series(tmp_path):
