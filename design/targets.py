@@ -510,7 +510,7 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
             bad = set(r) - _RESPONSE_KEYS
             if bad:
                 raise TargetError(f"responses[{k}]: unknown key(s) {sorted(bad)}; known: {sorted(_RESPONSE_KEYS)}"
-                                  f"{_below_header(min(bad), '[[responses]]')}")
+                                  f"{_below_header(min(bad & _TOP_KEYS, default=''), '[[responses]]')}")
             for key in ("K_max", "T_max"):
                 if key not in r:
                     raise TargetError(f"responses[{k}]: missing {key}")
