@@ -96,7 +96,8 @@ def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
      "top-level key"),
     ('[bounds]\nthickness_mm = [4.0, 3.0]\nK_max = [0.5, 0.5]\nT_max = [0.1, 0.2]\n', "[bounds] header"),
     ('thickness_mm = [4.0]\n[[responses]]\nK_max = [0.5]\nT_max = [0.1]\naardvark = 1\npopulation = 8\n',
-     "responses[0]: unknown key(s) ['aardvark', 'population']; known: ['K_max', 'T_max', 'name'] (population is a top-level "
+     "responses[0]: unknown key(s) ['aardvark', 'population']; known: ['K_max', 'T_max', 'name'] "
+     "(population is a top-level "
      "key: in TOML every key after a [[responses]] header belongs to that table, so write population above it)"),
     ('thickness_mm = [4.0]\nT_max = [0.1]\n', "missing K_max"),
 ])
