@@ -285,9 +285,9 @@ def fe_config(preset: str = DEFAULT_PRESET, settings=None) -> dict[str, Any]:
     BuildError
         If the preset is unknown.
     """
-    from . import materials, meshing
+    from . import materials
+    from .mesh_presets import PRESETS as presets
 
-    presets = getattr(meshing, "PRESETS", None) or getattr(meshing, "MESH_PRESETS", {})
     if preset not in presets:
         raise BuildError(f"unknown mesh preset {preset!r} (known: {', '.join(sorted(presets))})")
     settings = library_settings() if settings is None else settings

@@ -31,7 +31,7 @@ from actuator_fe.cli_base import UsageError, check_creatable, is_terminal, writa
 from actuator_fe.cli_solver import add_solver_arguments, check_threads, solver_overrides
 from actuator_fe.interrupts import check_interrupt
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M, V0_M3
-from actuator_fe.meshing import PRESETS
+from actuator_fe.mesh_presets import PRESETS
 
 HELP = "inflate one actuator (thickness in mm) under volume control and write its p-dv and kappa-dv curves"
 

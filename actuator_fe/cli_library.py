@@ -23,7 +23,7 @@ HELP = ("Build the actuator response library (FE inflation per top-layer thickne
 def add_arguments(parser) -> None:
     from .build import DEFAULT_COUNT, DEFAULT_PRESET
     from .library import DEFAULT_GRID_POINTS
-    from .meshing import PRESETS
+    from .mesh_presets import PRESETS
 
     parser.add_argument("--mesh", default=DEFAULT_PRESET, metavar="PRESET",
                         help=f"mesh preset: {', '.join(PRESETS)} (default {DEFAULT_PRESET})")
@@ -72,7 +72,7 @@ def _check_args(args, overrides: dict) -> None:
     ``overrides`` are the solver options given (`solver_overrides`)."""
     import math
 
-    from .meshing import PRESETS
+    from .mesh_presets import PRESETS
 
     if args.thickness is not None and not all(math.isfinite(t) and 1.5 <= t <= 4.0 for t in args.thickness):
         raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in args.thickness)})")

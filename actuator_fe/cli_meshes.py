@@ -18,7 +18,7 @@ HELP = "build gmsh meshes: the committed test meshes (default) or actuators for 
 
 
 def add_arguments(parser) -> None:
-    from actuator_fe.meshing import PRESETS
+    from actuator_fe.mesh_presets import PRESETS
 
     parser.add_argument("--out", required=True, help="output folder for the .msh/.json files")
     parser.add_argument("--thickness", type=float, nargs="+", metavar="MM",
@@ -28,7 +28,8 @@ def add_arguments(parser) -> None:
 
 
 def _specs(args):
-    from actuator_fe.meshing import COMMITTED_MESHES, PRESETS, _actuator_spec
+    from actuator_fe.mesh_presets import PRESETS
+    from actuator_fe.meshing import COMMITTED_MESHES, _actuator_spec
 
     if args.thickness is None:
         if args.preset != "coarse" or args.full:

@@ -9,7 +9,8 @@ import pytest
 from actuator_fe.geometry import ActuatorGeometry, GeometryError
 from actuator_fe.mesh_io import (MeshArrays, committed_mesh_names, load_committed_mesh, read_msh,
                                  tagged_mesh_from_arrays)
-from actuator_fe.meshing import (COMMITTED_MESHES, FILLET_FACET_RATIO, PRESETS, enclosed_volume, outward_facet_normals,
+from actuator_fe.mesh_presets import PRESETS
+from actuator_fe.meshing import (COMMITTED_MESHES, FILLET_FACET_RATIO, enclosed_volume, outward_facet_normals,
                                  subdomain_volume)
 from actuator_fe.tagged_mesh import MissingRegionError
 

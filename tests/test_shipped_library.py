@@ -12,7 +12,7 @@ from actuator_fe.build import fe_config, library_settings
 from actuator_fe.features import curve_plateau
 from actuator_fe.library import default_library_path, read_library
 from actuator_fe.loo import leave_one_out
-from actuator_fe.meshing import PRESETS
+from actuator_fe.mesh_presets import PRESETS
 from actuator_fe.parts import fingerprint
 
 SHIPPED = default_library_path()
