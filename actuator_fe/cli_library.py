@@ -76,13 +76,15 @@ def _check_args(args, overrides: dict) -> None:
 
     if args.thickness is not None and not all(math.isfinite(t) and 1.5 <= t <= 4.0 for t in args.thickness):
         raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in args.thickness)})")
+    if args.thickness is not None and len(args.thickness) > MAX_THICKNESSES:
+        raise UsageError(f"--thickness takes at most {MAX_THICKNESSES} values (got {len(args.thickness)})")
     if args.thickness is not None and len(set(args.thickness)) != len(args.thickness):
-        twice = sorted({t for t in args.thickness if args.thickness.count(t) > 1})
+        from collections import Counter
+
+        twice = sorted(t for t, n in Counter(args.thickness).items() if n > 1)
         raise UsageError(f"--thickness lists {' '.join(f'{t:g}' for t in twice)} more than once")
     if args.count is not None and not 2 <= args.count <= MAX_THICKNESSES:
         raise UsageError(f"--count must be in [2, {MAX_THICKNESSES}] (got {args.count})")
-    if args.thickness is not None and len(args.thickness) > MAX_THICKNESSES:
-        raise UsageError(f"--thickness takes at most {MAX_THICKNESSES} values (got {len(args.thickness)})")
     if not 3 <= args.grid <= MAX_GRID_POINTS:
         raise UsageError(f"--grid must be in [3, {MAX_GRID_POINTS}] (got {args.grid})")
     if args.workers < 0:

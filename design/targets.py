@@ -472,18 +472,25 @@ def _below_header(key: str, header: str) -> str:
     header belongs to that table, so a setting written below [bounds] lands in it."""
     if key not in _TOP_KEYS:
         return ""
-    return (f" ({key} is a top-level key: in TOML every key after a {header} header belongs to that table, "
-            f"so write {key} above it)")
+    return (f" ({key} is a top-level key: in TOML every key after a {header} header belongs to that table; "
+            f"top-level keys go above it)")
 
 
-def _misplaced(data: dict, key: str) -> str:
-    """`_below_header`'s hint when the missing top-level ``key`` sits in [bounds] or the
-    last [[responses]] table, else ""."""
+def _misplaced(data: dict, *keys: str) -> str:
+    """`_below_header`'s hint for the first of the missing top-level ``keys`` that sits
+    in [bounds] or the last [[responses]] table, else "". A ``thickness_mm`` in
+    [bounds] is that table's own key (the bounds of free thicknesses), so it gets a
+    hint that says both."""
     tables = [("[bounds]", data.get("bounds"))]
     if isinstance(data.get("responses"), list) and data["responses"]:
         tables.append(("[[responses]]", data["responses"][-1]))
-    for header, table in tables:
-        if isinstance(table, dict) and key in table:
+    for key in keys:
+        for header, table in tables:
+            if not (isinstance(table, dict) and key in table):
+                continue
+            if header == "[bounds]" and key in _BOUND_KEYS:
+                return (f" ({key} under [bounds] bounds free thicknesses; the actuators' {key}, or "
+                        f"thickness = \"free\", is a top-level key and goes above [bounds])")
             return _below_header(key, header)
     return ""
 
@@ -536,7 +543,8 @@ def parse_target(data: dict, *, source: str = "", default_name: str = "target",
     elif "thickness_mm" in data:
         thickness = _numbers(data, "thickness_mm")
     else:
-        raise TargetError(f"missing thickness_mm (or thickness = \"free\"){_misplaced(data, 'thickness_mm')}")
+        raise TargetError(f"missing thickness_mm (or thickness = \"free\")"
+                          f"{_misplaced(data, 'thickness', 'thickness_mm')}")
     kwargs = {}
     for key in ("seed", "population", "max_generations", "restarts", "diagonal_generations", "sigma0", "mode",
                 "tube_law", "xi_map", "reynolds_limit", "tau_weight"):

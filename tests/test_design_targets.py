@@ -98,7 +98,13 @@ def test_bad_target_cli_exit_2(tmp_path, capsys, case, synthetic_library):
     ('thickness_mm = [4.0]\n[[responses]]\nK_max = [0.5]\nT_max = [0.1]\naardvark = 1\npopulation = 8\n',
      "responses[0]: unknown key(s) ['aardvark', 'population']; known: ['K_max', 'T_max', 'name'] "
      "(population is a top-level "
-     "key: in TOML every key after a [[responses]] header belongs to that table, so write population above it)"),
+     "key: in TOML every key after a [[responses]] header belongs to that table; top-level keys go above it)"),
+    ('K_max = [0.5]\nT_max = [0.1]\n[bounds]\nthickness_mm = [2.0, 3.0]\nthickness = "free"\n',
+     'missing thickness_mm (or thickness = "free") (thickness is a top-level key: in TOML every key after a '
+     '[bounds] header'),
+    ('K_max = [0.5]\nT_max = [0.1]\n[bounds]\nthickness_mm = [4.0]\n',
+     "(thickness_mm under [bounds] bounds free thicknesses; the actuators' thickness_mm, or thickness = "
+     '"free", is a top-level key and goes above [bounds])'),
     ('thickness_mm = [4.0]\nT_max = [0.1]\n', "missing K_max"),
 ])
 def test_a_setting_written_below_a_table_header_is_named_as_such(tmp_path, text, message):
