@@ -74,10 +74,11 @@ def _check_args(args, overrides: dict) -> None:
 
     from .mesh_presets import PRESETS
 
-    if args.thickness is not None and not all(math.isfinite(t) and 1.5 <= t <= 4.0 for t in args.thickness):
-        raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in args.thickness)})")
     if args.thickness is not None and len(args.thickness) > MAX_THICKNESSES:
         raise UsageError(f"--thickness takes at most {MAX_THICKNESSES} values (got {len(args.thickness)})")
+    outside = [t for t in args.thickness or () if not (math.isfinite(t) and 1.5 <= t <= 4.0)]
+    if outside:
+        raise UsageError(f"--thickness values must be in [1.5, 4.0] mm (got {' '.join(f'{t:g}' for t in outside)})")
     if args.thickness is not None and len(set(args.thickness)) != len(args.thickness):
         from collections import Counter
 

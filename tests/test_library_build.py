@@ -251,6 +251,8 @@ def _cli(*args, cwd=REPO):
     (["--count", "1001"], "--count must be in [2, 1000]"),
     (["--thickness", *(f"{1.5 + k * 0.002:.3f}" for k in range(1001))], "--thickness takes at most 1000 values"),
     (["--thickness", *["2"] * 40000], "--thickness takes at most 1000 values (got 40000)"),
+    (["--thickness", *["1.0"] * 40000], "--thickness takes at most 1000 values (got 40000)"),
+    (["--thickness", "2", "5", "3", "nan"], "--thickness values must be in [1.5, 4.0] mm (got 5 nan)"),
     (["--grid", "2"], "--grid must be in [3, 100000]"),
     (["--grid", "100000000"], "--grid must be in [3, 100000]"),
     (["--workers", "-1"], "--workers"),
