@@ -45,22 +45,26 @@ def _table(value, where: str) -> dict:
     return value
 
 
+def _field(table: dict, key: str, where: str = ""):
+    """``table[key]``, or `RecordError` naming the table (``where``; "" is design.json
+    itself) when it has no such key."""
+    if key not in table:
+        raise RecordError(f"{'`' + where + '`' if where else 'design.json'} has no `{key}`")
+    return table[key]
+
+
 def _actuators(value, where: str) -> int:
     acts = _list(value, where)
     for i, a in enumerate(acts):
         a = _table(a, f"{where}[{i}]")
         for key in ("target_K", "target_T"):
-            if key not in a:
-                raise RecordError(f"`{where}[{i}]` has no `{key}`")
-            _number(a[key], f"{where}[{i}].{key}", positive=True)
+            _number(_field(a, key, f"{where}[{i}]"), f"{where}[{i}].{key}", positive=True)
     return len(acts)
 
 
 def _pulse(rec: dict, prefix: str) -> None:
     for key in ("p_input_kPa", "t_input_s"):
-        if key not in rec:
-            raise RecordError(f"{'`' + prefix.rstrip('.') + '`' if prefix else 'design.json'} has no `{key}`")
-        _number(rec[key], f"{prefix}{key}")
+        _number(_field(rec, key, prefix.rstrip(".")), f"{prefix}{key}")
 
 
 def check_record(rec: dict, *, response: int = 0) -> None:
@@ -87,32 +91,23 @@ def check_record(rec: dict, *, response: int = 0) -> None:
         n = None
         for k, r in enumerate(responses):
             r = _table(r, f"responses[{k}]")
-            if "actuators" not in r:
-                raise RecordError(f"`responses[{k}]` has no `actuators`")
-            m = _actuators(r["actuators"], f"responses[{k}].actuators")
+            m = _actuators(_field(r, "actuators", f"responses[{k}]"), f"responses[{k}].actuators")
             if n is not None and m != n:
                 raise RecordError("`responses[0].actuators` and `responses[1].actuators` differ in length")
             n = m
         _pulse(responses[response], f"responses[{response}].")
     else:
-        if "actuators" not in rec:
-            raise RecordError("design.json has no `actuators`")
-        n = _actuators(rec["actuators"], "actuators")
+        n = _actuators(_field(rec, "actuators"), "actuators")
         _pulse(rec, "")
-    if "thickness_mm" not in rec:
-        raise RecordError("design.json has no `thickness_mm`")
-    for i, t in enumerate(_list(rec["thickness_mm"], "thickness_mm", n)):
+    for i, t in enumerate(_list(_field(rec, "thickness_mm"), "thickness_mm", n)):
         _number(t, f"thickness_mm[{i}]", positive=True)
-    if "tubes" not in rec:
-        raise RecordError("design.json has no `tubes`")
-    tubes = _list(rec["tubes"], "tubes", n)
+    tubes = _list(_field(rec, "tubes"), "tubes", n)
     size = "xi" if mode == "paper" else "length_cm"
     into = set()
     for i, tube in enumerate(tubes):
         tube = _table(tube, f"tubes[{i}]")
         for key in ("from", "to", "radius_mm", size):
-            if key not in tube:
-                raise RecordError(f"`tubes[{i}]` has no `{key}`")
+            _field(tube, key, f"tubes[{i}]")
         for key in ("from", "to"):
             if not isinstance(tube[key], str):
                 raise RecordError(f"`tubes[{i}].{key}` must be a node name, got {tube[key]!r}")
