@@ -124,7 +124,7 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None, m
     from actuator_fe.atomic import atomic_outputs
     from actuator_fe.library import default_library_path
     from design import plots
-    from design.results_io import design_record, system_toml, write_json
+    from design.results_io import design_record, json_text, system_toml
 
     rec = design_record(design, library_path=library_path, library_sha256=library_sha)
     if extra:
@@ -156,11 +156,10 @@ def write_outputs(design, out: Path, library_path, library_sha, *, extra=None, m
                    "(Z = alpha Z1 + (1 - alpha) Z2)" if p.n_resp > 1 else None))
         files["convergence_png"] = "convergence.png"
     rec["files"] = {**rec.get("files", {}), **files}
-    names = [*writers, "design.json"]
-    with atomic_outputs(*(out / n for n in names)) as temps:
-        for name, tmp in zip(names, temps[:-1]):
-            writers[name](tmp)
-        write_json(temps[-1], rec)
+    writers["design.json"] = lambda path: path.write_text(json_text(rec))  # last: it lists the others
+    with atomic_outputs(*(out / name for name in writers)) as temps:
+        for write, tmp in zip(writers.values(), temps):
+            write(tmp)
     return rec
 
 

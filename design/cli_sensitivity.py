@@ -65,7 +65,7 @@ def _map(folder, rec, args) -> int:
     from actuator_fe.library import file_sha256, read_library
     from design import plots
     from design.cli_run import resolve_library
-    from design.results_io import write_json
+    from design.results_io import json_text
     from design.sensitivity import design_from_record, sensitivity_map
 
     lib_rec = rec.get("library") if isinstance(rec.get("library"), dict) else {}
@@ -114,12 +114,12 @@ def _map(folder, rec, args) -> int:
     with atomic_outputs(folder / f"{stem}.png", folder / f"{stem}.json") as (png_tmp, json_tmp):
         plots.save_sensitivity(png_tmp, p, t, smap.Z, design_point=point, title=title,
                                over_limit=over, reynolds_limit=limit)
-        write_json(json_tmp, {
+        json_tmp.write_text(json_text({
             "design": str(folder / "design.json"), "library": {"path": str(lib_path), "sha256": sha},
             "p_input_kPa": p, "t_input_s": t, "Z": smap.Z, "simulation_ok": smap.ok, "d_max": smap.d_max,
             "peak_reynolds": smap.peak_reynolds, "reynolds_limit": limit,
             "design_point": {"p_input_kPa": point[0], "t_input_s": point[1]},
-            "systems": int(p.size * t.size), "wall_time_s": wall})
+            "systems": int(p.size * t.size), "wall_time_s": wall}))
     admissible = np.where(over, np.nan, smap.Z)
     counts = f"{np.count_nonzero(~smap.ok)} left the library's range"
     if limit:

@@ -1,7 +1,8 @@
 """Writing (and reading back) the design's files: design.json and system.toml.
 
-Every file is written atomically (a temporary file in the same folder, then
-``os.replace``), so an interrupted run never leaves a half-written result. The record
+The callers write each set of files atomically (`actuator_fe.atomic.atomic_outputs`:
+temporary files renamed together), so an interrupted run never leaves a half-written
+result; this module gives the files' texts. The record
 uses unit-suffixed keys (``length_cm``, ``p_input_kPa``, ``t_input_s``); normalised
 quantities (K, T, xi, P, Z) carry no suffix. ``system.toml`` is in the network's system
 format (``docs/system-format.md``), so ``python -m network simulate system.toml``
@@ -45,7 +46,6 @@ from pathlib import Path
 
 import numpy as np
 
-from actuator_fe.atomic import write_text_atomic
 from actuator_fe.constants import G_PA, KAPPA_REF_PER_M
 from actuator_fe.plain import plain
 from design import lengths as _lengths
@@ -56,8 +56,9 @@ SCHEMA = "viscous-sequencing-design"
 SCHEMA_VERSION = "1.0"
 
 
-def write_json(path, record: dict) -> Path:
-    return write_text_atomic(path, json.dumps(plain(record, nonfinite_to_none=True), indent=2) + "\n")
+def json_text(record: dict) -> str:
+    """The text of a JSON result file (NaN and infinities as null)."""
+    return json.dumps(plain(record, nonfinite_to_none=True), indent=2) + "\n"
 
 
 def read_design(folder) -> dict:
