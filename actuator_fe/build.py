@@ -593,13 +593,19 @@ def _terminate_workers(pool) -> None:
             proc.terminate()
 
 
+def _distributed():
+    """The dask.distributed module; BuildError when it is not installed."""
+    try:
+        import distributed
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise BuildError("--scheduler needs dask.distributed: pip install 'viscous-sequencing[dist]'") from exc
+    return distributed
+
+
 def connect_scheduler(address: str):
     """A Dask client of the scheduler at ``address`` (``tcp://host:port``); BuildError
     when dask.distributed is missing or the scheduler cannot be reached (30 s)."""
-    try:
-        from distributed import Client
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise BuildError("--scheduler needs dask.distributed: pip install 'viscous-sequencing[dist]'") from exc
+    Client = _distributed().Client
     try:
         return Client(address, timeout="30s")
     except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address Dask can parse
@@ -608,10 +614,7 @@ def connect_scheduler(address: str):
 
 def _iterate_dask(task_fn, tasks, scheduler):
     """Yield (task, outcome) as tasks finish on a Dask distributed cluster."""
-    try:
-        from distributed import as_completed
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise BuildError("--scheduler needs dask.distributed: pip install 'viscous-sequencing[dist]'") from exc
+    as_completed = _distributed().as_completed
     own = not hasattr(scheduler, "submit")
     client = connect_scheduler(scheduler) if own else scheduler
     try:

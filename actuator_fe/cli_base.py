@@ -179,15 +179,6 @@ def exit_process(rc: int):
     import os
     import signal
 
-    if rc != 130:
-        # the command is done and its files are written: a Ctrl-C or SIGTERM during the
-        # interpreter's teardown (about 0.5 s after a design run) must not turn its
-        # status into a kill's (143)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                signal.signal(sig, signal.SIG_IGN)
-            except (ValueError, OSError):
-                pass
     if rc == 130:
         for stream in (sys.stdout, sys.stderr):
             try:
@@ -195,4 +186,12 @@ def exit_process(rc: int):
             except (OSError, ValueError):
                 pass
         os._exit(130)
+    # the command is done and its files are written: a Ctrl-C or SIGTERM during the
+    # interpreter's teardown (about 0.5 s after a design run) must not turn its status
+    # into a kill's (143)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except (ValueError, OSError):
+            pass
     sys.exit(rc)
